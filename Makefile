@@ -4,6 +4,9 @@ PYTHON ?= python3.11
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out/fox
+# the development set-up includes the optional CHOLMOD solver (GPL-3, see pyproject.toml);
+# `make test EXTRAS=test` leaves it out and tests the SuperLU fallback alone
+EXTRAS ?= test,cholmod
 
 .PHONY: demo test install bench clean
 
@@ -12,9 +15,9 @@ $(BIN)/python:
 	$(BIN)/python -m pip install -q --upgrade pip
 
 # one stamp per set of inputs, so a changed pyproject.toml reinstalls
-$(VENV)/.installed: pyproject.toml | $(BIN)/python
+$(VENV)/.installed: pyproject.toml Makefile | $(BIN)/python
 	./scripts/system-deps.sh
-	$(BIN)/python -m pip install -q -e ".[test]"
+	$(BIN)/python -m pip install -q -e ".[$(EXTRAS)]"
 	@touch $@
 
 install: $(VENV)/.installed

@@ -23,13 +23,17 @@ import scipy.sparse as sp
 from skelframe.errors import ConfigError, StageError
 
 __all__ = ["LAPLACIANS", "SOLVERS", "laplacian", "cotangent_laplacian", "intrinsic_laplacian",
-           "solve_dirichlet", "cholespy_available", "DirichletFactor", "remember_solution",
-           "recall_solution"]
+           "solve_dirichlet", "cholespy_available", "cholmod_available", "resolve_solver",
+           "factorize", "DirichletFactor", "remember_solution", "recall_solution"]
 
 LAPLACIANS = ("intrinsic", "cotangent")
-#: ``auto`` is SuperLU with the symmetric ordering, which measured fastest here
-#: (benchmarks/bench_solvers.py, docs/field-and-endpoints.md)
-SOLVERS = ("auto", "superlu-mmd", "superlu-colamd", "spsolve", "cholespy")
+#: ``auto`` is CHOLMOD's supernodal Cholesky when the optional package cvxopt is installed
+#: (``pip install skelframe[cholmod]``; 0.09 s on the horse, 1.5 s at 1M faces), else SuperLU
+#: with the symmetric ordering (0.24 s and 4.8 s), the fastest with a permissive licence
+#: (benchmarks/bench_solvers.py, docs/performance.md)
+SOLVERS = ("auto", "cholmod", "superlu-mmd", "superlu-colamd", "spsolve", "cholespy")
+#: the solvers that factor once and solve many times
+FACTORING = ("cholmod", "superlu-mmd", "superlu-colamd")
 
 _CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
@@ -117,6 +121,24 @@ def laplacian(mesh, kind: str = "intrinsic") -> sp.csr_matrix:
     return per_mesh[kind]
 
 
+def cholmod_available() -> bool:
+    """Whether CHOLMOD is importable (through cvxopt, the optional ``cholmod`` extra)."""
+    try:
+        import cvxopt.cholmod  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def resolve_solver(solver: str) -> str:
+    """The concrete solver ``solver`` stands for (``auto`` is decided by what is installed)."""
+    if solver not in SOLVERS:
+        raise ConfigError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+    if solver == "auto":
+        return "cholmod" if cholmod_available() else "superlu-mmd"
+    return solver
+
+
 def cholespy_available() -> bool:
     try:
         import cholespy  # noqa: F401
@@ -129,24 +151,63 @@ _SINGULAR = ("the Laplace system is singular: part of the mesh has no area (dege
              "no path to an endpoint; use repair.name = \"clean\" or \"wrap\"")
 
 
-def _superlu(A: sp.csc_matrix, b: np.ndarray, ordering: str) -> np.ndarray:
-    try:
-        return _superlu_unchecked(A, b, ordering)
-    except RuntimeError as exc:   # "Factor is exactly singular"
-        raise StageError(_SINGULAR + f" ({exc})") from None
+class _CholmodFactor:
+    """CHOLMOD's Cholesky factor of a symmetric positive definite matrix (through cvxopt).
+
+    CHOLMOD picks supernodal or simplicial itself and orders with AMD; on surface-mesh
+    Laplacians it is 2.5-3x faster than SuperLU (measured: horse 0.09 s against 0.24 s).
+    """
+
+    def __init__(self, A: sp.spmatrix):
+        try:
+            import cvxopt
+            from cvxopt import cholmod
+        except ImportError as exc:   # optional: fail on first use with the original error
+            raise StageError(f"solver 'cholmod' needs the package cvxopt: pip install skelframe[cholmod] ({exc})") from None
+        low = sp.tril(A, format="coo")     # CHOLMOD reads the lower triangle
+        M = cvxopt.spmatrix(low.data, low.row.astype(np.int64), low.col.astype(np.int64), A.shape)
+        self._cvxopt, self._cholmod = cvxopt, cholmod
+        self._F = cholmod.symbolic(M)
+        try:
+            cholmod.numeric(M, self._F)
+        except ArithmeticError:           # not positive definite: a part with no endpoint
+            raise StageError(_SINGULAR + " (CHOLMOD: not positive definite)") from None
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        B = self._cvxopt.matrix(np.asarray(b, dtype=np.float64))
+        self._cholmod.solve(self._F, B)
+        return np.array(B).reshape(np.shape(b))
 
 
-def _superlu_unchecked(A: sp.csc_matrix, b: np.ndarray, ordering: str) -> np.ndarray:
+def factorize(A: sp.spmatrix, solver: str = "auto"):
+    """Factor the symmetric positive definite ``A`` once; the result has ``solve(b)``.
+
+    Parameters
+    ----------
+    A : (p, p) sparse float64
+    solver : one of :data:`FACTORING` or ``auto``
+
+    Returns
+    -------
+    object with ``solve(b: (p,) or (p, q) float64) -> same shape``
+    """
+    solver = resolve_solver(solver)
+    if solver == "cholmod":
+        return _CholmodFactor(A)
+    if solver not in ("superlu-mmd", "superlu-colamd"):
+        raise ConfigError(f"solver {solver!r} does not factor; use one of {', '.join(FACTORING)}")
     from scipy.sparse.linalg import splu
 
-    if ordering == "MMD_AT_PLUS_A":
-        # A is symmetric positive definite: a symmetric ordering of A + A^T and no row
-        # pivoting (diagonal pivots are always acceptable) keep the fill-in of a Cholesky
-        lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                  options={"SymmetricMode": True})
-    else:
-        lu = splu(A, permc_spec=ordering)
-    return lu.solve(b)
+    A = sp.csc_matrix(A)
+    try:
+        if solver == "superlu-mmd":
+            # A is symmetric positive definite: a symmetric ordering of A + A^T and no row
+            # pivoting (diagonal pivots are always acceptable) keep the fill-in of a Cholesky
+            return splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                        options={"SymmetricMode": True})
+        return splu(A, permc_spec="COLAMD")
+    except RuntimeError as exc:   # "Factor is exactly singular"
+        raise StageError(_SINGULAR + f" ({exc})") from None
 
 
 def _cholespy(A: sp.csc_matrix, b: np.ndarray) -> np.ndarray:
@@ -175,15 +236,14 @@ def solve_dirichlet(L: sp.spmatrix, fixed: np.ndarray, values: np.ndarray,
         Distinct vertex ids with a Dirichlet value.
     values : (k,) float64
         Their values.
-    solver : {"auto", "superlu-mmd", "superlu-colamd", "spsolve", "cholespy"}
+    solver : {"auto", "cholmod", "superlu-mmd", "superlu-colamd", "spsolve", "cholespy"}
 
     Returns
     -------
     u : (n,) float64
         The solution, exactly ``values`` at ``fixed``.
     """
-    if solver not in SOLVERS:
-        raise ConfigError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+    solver = resolve_solver(solver)
     L = sp.csr_matrix(L)
     n = L.shape[0]
     fixed = np.asarray(fixed, dtype=np.int64)
@@ -197,10 +257,8 @@ def solve_dirichlet(L: sp.spmatrix, fixed: np.ndarray, values: np.ndarray,
         return u
     A = L[free][:, free].tocsc()
     b = -(L[free][:, fixed] @ values)
-    if solver in ("auto", "superlu-mmd"):
-        x = _superlu(A, b, "MMD_AT_PLUS_A")
-    elif solver == "superlu-colamd":
-        x = _superlu(A, b, "COLAMD")
+    if solver in FACTORING:
+        x = factorize(A, solver).solve(b)
     elif solver == "spsolve":
         from scipy.sparse.linalg import spsolve
 
@@ -250,13 +308,12 @@ class DirichletFactor:
     L : (n, n) sparse float64
     fixed : (k,) int64
     solver : str
-        One of :data:`SOLVERS`; the SuperLU ones and ``auto`` factor once, the others solve
-        directly each time.
+        One of :data:`SOLVERS`; those in :data:`FACTORING` (and ``auto``) factor once, the
+        others solve directly each time.
     """
 
     def __init__(self, L: sp.spmatrix, fixed: np.ndarray, solver: str = "auto"):
-        if solver not in SOLVERS:
-            raise ConfigError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
+        solver = resolve_solver(solver)
         self.L = sp.csr_matrix(L)
         self.fixed = np.asarray(fixed, dtype=np.int64)
         self.solver = solver
@@ -266,18 +323,8 @@ class DirichletFactor:
         self.free = np.flatnonzero(is_free)
         self.Lfc = self.L[self.free][:, self.fixed]
         self._lu = None
-        if solver in ("auto", "superlu-mmd", "superlu-colamd") and len(self.free):
-            from scipy.sparse.linalg import splu
-
-            A = self.L[self.free][:, self.free].tocsc()
-            try:
-                if solver == "superlu-colamd":
-                    self._lu = splu(A, permc_spec="COLAMD")
-                else:
-                    self._lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                    options={"SymmetricMode": True})
-            except RuntimeError as exc:   # "Factor is exactly singular"
-                raise StageError(_SINGULAR + f" ({exc})") from None
+        if solver in FACTORING and len(self.free):
+            self._lu = factorize(self.L[self.free][:, self.free], solver)
         self._phi: dict = {}
 
     def solve(self, values: np.ndarray) -> np.ndarray:

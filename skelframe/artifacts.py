@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from .errors import MeshError
+from .uniq import edge_keys, unique_ints
 
 __all__ = ["Mesh", "Endpoints", "ScalarField", "ContourGraph", "Skeleton", "Rig"]
 
@@ -71,11 +72,8 @@ class Mesh:
     @cached_property
     def edges(self) -> np.ndarray:
         """(e, 2) int64 unique undirected edges, each sorted (low index first)."""
-        f = self.faces
-        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-        e.sort(axis=1)
         n = np.int64(max(self.n_vertices, 1))
-        key = np.unique(e[:, 0] * n + e[:, 1])   # 1-D keys: much faster than unique(axis=0)
+        key = unique_ints(edge_keys(self.faces, n))
         return _readonly(np.stack([key // n, key % n], axis=1))
 
     @cached_property

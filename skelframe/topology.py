@@ -1,10 +1,13 @@
 """What kind of surface a mesh is: components, boundary, manifoldness, genus."""
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 from scipy.sparse.csgraph import connected_components
 
 from .artifacts import Mesh
+from .uniq import count_distinct, edge_keys, unique_counts
 
 __all__ = ["mesh_report", "face_components"]
 
@@ -21,7 +24,10 @@ def face_components(mesh: Mesh) -> tuple[int, np.ndarray]:
     count, labels = connected_components(mesh.adjacency, directed=False)
     used = np.zeros(mesh.n_vertices, dtype=bool)
     used[mesh.faces.ravel()] = True
-    return int(len(np.unique(labels[used]))), labels.astype(np.int64)
+    return count_distinct(labels[used], count), labels.astype(np.int64)
+
+
+_REPORTS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 def mesh_report(mesh: Mesh) -> dict:
@@ -36,13 +42,16 @@ def mesh_report(mesh: Mesh) -> dict:
         faces), and ``genus`` when the mesh is a closed connected manifold (from the Euler
         characteristic ``V - E + F = 2 - 2g``).
     """
+    if mesh not in _REPORTS:         # a Mesh is immutable: the pipeline asks twice
+        _REPORTS[mesh] = _report(mesh)
+    return dict(_REPORTS[mesh])
+
+
+def _report(mesh: Mesh) -> dict:
     f = mesh.faces
     degenerate = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
     good = f[~degenerate]
-    e = np.concatenate([good[:, [0, 1]], good[:, [1, 2]], good[:, [2, 0]]])
-    e.sort(axis=1)
-    # 1-D keys: np.unique(axis=0) on pairs is ten times slower
-    _, counts = np.unique(e[:, 0] * np.int64(mesh.n_vertices) + e[:, 1], return_counts=True)
+    _, counts = unique_counts(edge_keys(good, mesh.n_vertices))
     used = np.zeros(mesh.n_vertices, dtype=bool)
     used[f.ravel()] = True
     comps, _ = face_components(mesh)

@@ -67,6 +67,51 @@ def test_max_persistence_two_bumps():
     assert val[saddle[1]] < val[maxs[1]]
 
 
+def _persistence_by_sweep(adjacency, values):
+    """Reference: the textbook sweep, vertex by vertex from the top, elder rule at each join."""
+    import scipy.sparse as sp
+
+    A = sp.csr_matrix(adjacency)
+    n = len(values)
+    order = sorted(range(n), key=lambda v: (values[v], v), reverse=True)
+    rank = {v: i for i, v in enumerate(reversed(order))}
+    comp, top, out = {}, {}, {}
+
+    def find(x):
+        while comp[x] != x:
+            x = comp[x]
+        return x
+
+    for v in order:
+        roots = {find(u) for u in A.indices[A.indptr[v]:A.indptr[v + 1]] if u in comp}
+        comp[v] = v
+        if not roots:
+            top[v] = v                                   # a new maximum is born
+            continue
+        oldest = max(roots, key=lambda r: rank[top[r]])
+        for r in roots - {oldest}:
+            out[top[r]] = (values[top[r]] - values[v], v)  # the younger ones die here
+            comp[r] = oldest
+        comp[v] = oldest
+    for r in {find(v) for v in comp}:
+        out[top[r]] = (np.inf, -1)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_max_persistence_matches_a_vertex_sweep(seed):
+    rng = np.random.default_rng(seed)
+    v, f = icosphere(2)
+    mesh = Mesh(v, f)
+    val = np.round(rng.normal(size=len(v)), 1 if seed % 2 else 8)   # odd seeds: many ties
+    want = _persistence_by_sweep(mesh.adjacency, val)
+    maxs, pers, elder, saddle = max_persistence(mesh.adjacency, val)
+    assert sorted(maxs.tolist()) == sorted(want)
+    for m, p, s in zip(maxs.tolist(), pers.tolist(), saddle.tolist()):
+        assert (p, s) == want[m]
+    assert np.all(np.diff(pers) <= 0)
+
+
 def test_auto_on_fox_is_plausible(fox):
     ep = AutoEndpoints().run(fox, 148)
     assert 5 <= len(ep.vertices) <= 8               # 4 feet + tail, maybe ears / snout
