@@ -3,9 +3,11 @@
     .venv/bin/python benchmarks/bench_solvers.py [--repeat 3] [mesh ...]
 
 Times each solver of ``skelframe_plugins.laplacian.solve_dirichlet`` (SuperLU with COLAMD,
-SuperLU with MMD on A+A^T in symmetric mode without pivoting, ``spsolve``, and cholespy when
-installed) on the intrinsic Laplacian of each mesh in ../shared/data/meshes, with the head
-and the ``auto`` endpoints as constraints. Prints the machine, then one row per mesh: the
+SuperLU with MMD on A+A^T in symmetric mode without pivoting, ``spsolve``, CHOLMOD through
+cvxopt and cholespy when installed) on the intrinsic Laplacian of each mesh in
+../shared/data/meshes, with the head and the ``auto`` endpoints as constraints. A mesh can
+also be given as ``PATH:HEAD`` (e.g. the subdivided horses that bench_pipeline.py caches in
+/tmp/skelframe-bench). Prints the machine, then one row per mesh: the
 best of ``--repeat`` runs in seconds (factorisation + solve; the Laplacian is built once
 and timed separately), and the largest difference from the SuperLU-MMD solution.
 """
@@ -49,7 +51,8 @@ def best_of(fn, repeat: int) -> tuple[float, np.ndarray]:
 def main(argv=None) -> int:
     from skelframe.meshio import load_mesh
     from skelframe_plugins.endpoints_auto import AutoEndpoints
-    from skelframe_plugins.laplacian import cholespy_available, intrinsic_laplacian, solve_dirichlet
+    from skelframe_plugins.laplacian import (cholespy_available, cholmod_available, intrinsic_laplacian,
+                                             solve_dirichlet)
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("meshes", nargs="*", default=list(HEADS))
@@ -57,6 +60,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     solvers = ["superlu-colamd", "superlu-mmd", "spsolve"]
+    if cholmod_available():
+        solvers.append("cholmod")
     if cholespy_available():
         import cholespy  # noqa: F401
         from importlib.metadata import version
@@ -70,12 +75,16 @@ def main(argv=None) -> int:
     print("| mesh | vertices | constraints | laplacian (s) | " + " | ".join(solvers) + " | max diff |")
     print("|---|---|---|---|" + "---|" * len(solvers) + "---|")
     for name in args.meshes:
-        path = SHARED / "meshes" / f"{name}.ply"
-        if not path.exists() or name not in HEADS:
+        if ":" in name:
+            spath, head = name.rsplit(":", 1)
+            path, head, name = Path(spath), int(head), Path(spath).stem
+        else:
+            path, head = SHARED / "meshes" / f"{name}.ply", HEADS.get(name)
+        if not path.exists() or head is None:
             print(f"# {name}: not found in {SHARED}, skipped", file=sys.stderr)
             continue
         mesh = load_mesh(path)
-        ep = AutoEndpoints().run(mesh, HEADS[name])
+        ep = AutoEndpoints(verify=False).run(mesh, head)
         fixed, vals = ep.all_vertices, ep.all_values
         t_lap, L = best_of(lambda: intrinsic_laplacian(mesh.vertices, mesh.faces), args.repeat)
         cells, ref, diff = [], None, 0.0

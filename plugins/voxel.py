@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy import ndimage
 from scipy.sparse.csgraph import connected_components
 
 __all__ = [
@@ -194,6 +193,8 @@ def closed_solid(shell: np.ndarray, radius: float) -> np.ndarray:
         The dilated solid (outside = the 6-connected component(s) of empty voxels touching
         the border; every cavity inside counts as solid).
     """
+    from scipy import ndimage   # here, not at the top: only the wrap repair needs it (0.07 s)
+
     # a ball-shaped structuring element: same voxels as thresholding a distance transform
     # at ``radius``, 2-3x faster for the small radii used here
     k = int(np.floor(radius))
@@ -229,6 +230,8 @@ def eroded_field(solid: np.ndarray, radius: float) -> tuple[np.ndarray, float]:
         to ``radius + 0.5``: the centre-to-centre distance overstates the distance to the
         solid's boundary (which lies between centres) by about half a voxel.
     """
+    from scipy import ndimage
+
     field = ndimage.distance_transform_edt(solid)
     q = int(np.floor((radius + 0.5) ** 2))
     return field, float(np.sqrt(q + 0.5))
