@@ -104,7 +104,7 @@ def _cmd_run(args) -> int:
         config = merge(config, {"endpoints": {"name": "manual"}})
     pipe = Pipeline(config)  # unknown stages and parameters fail here, before any work
     out = Path(args.out)
-    ensure_writable_dir(out)
+    ensure_writable_dir(out, create=False)   # made only when the outputs are ready
 
     progress = Progress(total=7)   # six stages, then the export
     t0 = time.perf_counter()

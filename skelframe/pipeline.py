@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import copy
+import os
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -256,12 +257,30 @@ class Pipeline:
                 shutil.rmtree(staging, ignore_errors=True)
 
 
-def ensure_writable_dir(outdir: Path) -> None:
-    """Create ``outdir`` if needed; raise a one-line error if it cannot be written."""
+def ensure_writable_dir(outdir: Path, create: bool = True) -> None:
+    """Raise a one-line error if ``outdir`` cannot be written; create it when ``create``.
+
+    With ``create=False`` (the check the CLI makes before any work) nothing is made on disk:
+    a missing folder is judged by its nearest existing parent, so a run that fails later
+    leaves no empty output folder behind.
+    """
+    outdir = Path(outdir)
     try:
-        outdir.mkdir(parents=True, exist_ok=True)
-        probe = tempfile.NamedTemporaryFile(dir=outdir, prefix=".skelframe-probe-", delete=True)
-        probe.close()
+        if create:
+            outdir.mkdir(parents=True, exist_ok=True)
+        if outdir.exists():
+            if not outdir.is_dir():
+                raise NotADirectoryError(20, "Not a directory")
+            probe = tempfile.NamedTemporaryFile(dir=outdir, prefix=".skelframe-probe-", delete=True)
+            probe.close()
+            return
+        parent = outdir.parent
+        while not parent.exists() and parent != parent.parent:
+            parent = parent.parent
+        if not parent.is_dir():
+            raise NotADirectoryError(20, f"{parent} is not a folder")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise PermissionError(13, "Permission denied")
     except OSError as exc:
         raise SkelframeError(f"cannot write to output folder {outdir}: {exc.strerror or exc}") from None
 

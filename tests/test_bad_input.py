@@ -82,6 +82,8 @@ def assert_clean_failure(code, out, err, outdir: Path, words=""):
     assert words in lines[0], lines[0]
     left = sorted(p.name for p in outdir.rglob("*")) if outdir.is_dir() else []
     assert left == [], f"left behind in {outdir}: {left}"
+    # the output folder is made only once the outputs are ready: not even an empty one
+    assert not outdir.exists(), f"{outdir} was created"
 
 
 def run_main(capfd, argv):
