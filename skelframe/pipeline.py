@@ -18,6 +18,7 @@ import numpy as np
 from .artifacts import ContourGraph, Endpoints, Mesh, Rig, ScalarField, Skeleton
 from .atomic import publish_dir
 from .config import DEFAULT_CONFIG, STAGE_TABLES, merge
+from .meshio import check_mesh
 from .errors import ConfigError, SkelframeError, StageError
 from .progress import Progress
 from .registry import Registry, get_registry
@@ -124,6 +125,7 @@ class Pipeline:
         """
         progress = progress or Progress(enabled=False)
         progress.total = progress.total or 6
+        check_mesh(mesh)   # the CLI's reader checks too; code calling the API gets the same errors
         if not 0 <= int(head) < mesh.n_vertices:
             raise SkelframeError(f"head vertex {head} is out of range (the mesh has {mesh.n_vertices} vertices)")
         timings: dict[str, float] = {}

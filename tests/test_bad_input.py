@@ -205,3 +205,13 @@ def test_console_script(tmp_path, kind, extra, words):
     r = subprocess.run([str(CONSOLE), "run", mesh, "--head", "148" if kind is None else "0", "-o", str(out), *extra],
                        capture_output=True, text=True, timeout=120, cwd=ROOT, env=env)
     assert_clean_failure(r.returncode, r.stdout, r.stderr, out, words)
+
+
+def test_the_pipeline_api_checks_its_mesh_too():
+    from skelframe.artifacts import Mesh
+    from skelframe.errors import MeshError
+    from skelframe.pipeline import Pipeline
+
+    v = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [np.nan, 0, 1]])
+    with pytest.raises(MeshError, match="NaN"):
+        Pipeline().run(Mesh(v, np.array([[0, 1, 2], [0, 2, 3]])), head=0)
