@@ -11,6 +11,7 @@ remain on homer, horse and rignet_2982 (docs/field-and-endpoints.md explains the
 """
 from __future__ import annotations
 
+import heapq
 import time
 
 import numpy as np
@@ -21,8 +22,9 @@ from skelframe import hookimpl
 from skelframe.artifacts import ScalarField
 from skelframe.errors import StageError
 from skelframe.stages import FieldSolver
+from skelframe.uniq import unique_ints
 
-from .extrema import free_extrema, is_strict_max, is_strict_min, sos_rank
+from .extrema import free_extrema, is_strict_max, is_strict_min, sos_order, sos_rank
 from .laplacian import LAPLACIANS, SOLVERS, laplacian, recall_solution, solve_dirichlet
 
 __all__ = ["HarmonicField", "harmonic_field", "remove_free_extrema", "check_reachable"]
@@ -113,11 +115,14 @@ def _untie(g: np.ndarray, seeds: np.ndarray, span: float) -> int:
     move to ``c + j * delta`` (by vertex id), ``delta`` below a billionth of the range and
     below the gap to the next value; constrained vertices keep ``c``. Returns the count changed.
     """
-    order = np.lexsort((np.arange(len(g)), g))
+    # the sorted values do not depend on how ties are ordered: a plain sort says whether
+    # there is any run at all (the usual answer is no)
+    gs = np.sort(g)
+    if not np.any(gs[1:] == gs[:-1]):
+        return 0
+    order = sos_order(g)                        # == np.lexsort((np.arange(len(g)), g))
     gs = g[order]
     same = np.flatnonzero(gs[1:] == gs[:-1])
-    if len(same) == 0:
-        return 0
     is_seed = np.zeros(len(g), dtype=bool)
     is_seed[seeds] = True
     changed = 0
@@ -141,15 +146,16 @@ def _untie(g: np.ndarray, seeds: np.ndarray, span: float) -> int:
     return changed
 
 
-def _st_pass(A: sp.csr_matrix, g: np.ndarray, seeds: np.ndarray, up: bool, span: float):
+def _st_pass(A: sp.csr_matrix, g: np.ndarray, seeds: np.ndarray, up: bool, span: float,
+             extrema: np.ndarray | None = None):
     """Remove every free minimum (``up=True``, values rise) or maximum (``up=False``), in place,
     creating no extremum of the other kind.
 
     Described for the minima (the maxima are the mirror image). The "stuck" vertices have no
-    strictly descending edge path to a seed (found in C: breadth-first search along ascending
-    edges from the seeds). They split into connected regions R. Each R has a pass p, its lowest
-    outside neighbour; every other outside neighbour is higher than its neighbours in R (a
-    lower one would give them a way down). R moves into the band just above p and below the
+    strictly descending edge path to a seed (:func:`_stuck_vertices`). They split into
+    connected regions R. Each R has a pass p, its lowest outside neighbour; every other
+    outside neighbour is higher than its neighbours in R (a lower one would give them a way
+    down). R moves into the band just above p and below the
     next outside neighbour, ordered by an st-numbering of R plus p as the source and a
     virtual sink joined to the vertices of R that have a higher outside neighbour. Then every
     vertex of R has a lower neighbour (toward p) and a higher one (inside R or outside). A
@@ -158,20 +164,14 @@ def _st_pass(A: sp.csr_matrix, g: np.ndarray, seeds: np.ndarray, up: bool, span:
     exists because the edge graph of a closed surface is 2-connected (a cut vertex of
     R + source + sink would be one of the mesh).
 
+    ``extrema``: the free minima (``up``) or maxima of ``g`` as it is, when the caller knows
+    them (sorted or not); computed otherwise.
+
     Returns (vertices changed, regions).
     """
-    n = len(g)
     sgn = 1 if up else -1
-    rank = sos_rank(g)
     indptr, indices = A.indptr, A.indices
-    src = np.repeat(np.arange(n), np.diff(indptr))
-    way = (sgn * rank[indices]) > (sgn * rank[src])  # src -> nbr goes away from the seeds
-    rows = np.concatenate([src[way], np.full(len(seeds), n)])
-    cols = np.concatenate([indices[way], seeds])
-    G = sp.csr_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n + 1, n + 1))
-    reached = np.zeros(n + 1, dtype=bool)
-    reached[breadth_first_order(G, n, directed=True, return_predecessors=False)] = True
-    stuck = np.flatnonzero(~reached[:n])
+    stuck = _stuck_vertices(A, g, seeds, up, extrema)
     if len(stuck) == 0:
         return 0, 0
     ncomp, lab = connected_components(A[stuck][:, stuck], directed=False)
@@ -239,6 +239,75 @@ def _st_pass(A: sp.csr_matrix, g: np.ndarray, seeds: np.ndarray, up: bool, span:
     return changed, ncomp
 
 
+def _stuck_vertices(A: sp.csr_matrix, g: np.ndarray, seeds: np.ndarray, up: bool,
+                    extrema: np.ndarray | None = None) -> np.ndarray:
+    """The vertices (sorted by id) with no edge path to a seed that strictly descends
+    (``up``; ascends otherwise) in ``(value, id)`` order.
+
+    A vertex is stuck iff it is not a seed and each of its lower neighbours is stuck (then
+    the lowest stuck vertices are the free minima). So the set grows from the free minima
+    ``extrema`` upward in ``(value, id)`` order (a heap): by the time a vertex is popped,
+    all of its lower neighbours are decided. That touches only the stuck vertices and their
+    neighbours (a handful, usually). Past a fraction of the mesh, or when a value is NaN, the
+    set is found globally instead, as the complement of a breadth-first search in C from
+    the seeds along strictly ascending edges; both give the same set (the tests compare
+    them). ``A`` is symmetric (``Mesh.adjacency``).
+    """
+    n = len(g)
+    indptr, indices = A.indptr, A.indices
+    if extrema is None:
+        mins, maxs = free_extrema(A, g, seeds)
+        extrema = mins if up else maxs
+    extrema = np.asarray(extrema, dtype=np.int64)
+    if len(extrema) == 0:
+        return np.zeros(0, dtype=np.int64)      # every descending path ends at a seed
+    if not np.isnan(g).any():
+        stuck = _grow_stuck(indptr, indices, g, seeds, up, extrema, max(2000, n // 25))
+        if stuck is not None:
+            return stuck
+    sgn = 1 if up else -1
+    rank = sos_rank(g)
+    src = np.repeat(np.arange(n), np.diff(indptr))
+    way = (sgn * rank[indices]) > (sgn * rank[src])  # src -> nbr goes away from the seeds
+    rows = np.concatenate([src[way], np.full(len(seeds), n)])
+    cols = np.concatenate([indices[way], seeds])
+    G = sp.csr_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n + 1, n + 1))
+    reached = np.zeros(n + 1, dtype=bool)
+    reached[breadth_first_order(G, n, directed=True, return_predecessors=False)] = True
+    return np.flatnonzero(~reached[:n])
+
+
+def _grow_stuck(indptr, indices, g, seeds, up: bool, extrema, limit: int):
+    """The stuck set of :func:`_stuck_vertices` grown from the free extrema, or ``None`` past
+    ``limit`` vertices. ``g`` holds no NaN."""
+    seed = set(np.asarray(seeds, dtype=np.int64).tolist())
+    if up:
+        def key(u):
+            return (float(g[u]), u)
+    else:
+        def key(u):
+            return (-float(g[u]), -u)
+    heap = [(key(v), v) for v in set(extrema.tolist()) if v not in seed]
+    heapq.heapify(heap)
+    stuck, done = set(), set()
+    while heap:
+        kv, v = heapq.heappop(heap)
+        if v in done:
+            continue
+        done.add(v)
+        nb = indices[indptr[v]:indptr[v + 1]].tolist()
+        ks = [key(u) for u in nb]
+        if any(k < kv and u not in stuck for u, k in zip(nb, ks)):
+            continue                            # a lower neighbour has a way down: so has v
+        stuck.add(v)
+        if len(stuck) > limit:
+            return None
+        for u, k in zip(nb, ks):
+            if k > kv and u not in done and u not in seed:
+                heapq.heappush(heap, (k, u))
+    return np.array(sorted(stuck), dtype=np.int64)
+
+
 def _place_minimal(inner, g, sgn, hp, hn, eps, rset, base, indptr, indices):
     """Values (in ``h = sgn * g``) for ``inner`` in order that move each vertex the least, or
     ``None`` when a vertex would have to pass all of its outside neighbours."""
@@ -267,6 +336,28 @@ def _is_st(seq: list, nbrs: dict) -> bool:
         if not ps or min(ps) > pos[v] or max(ps) < pos[v]:
             return False
     return True
+
+
+def _extrema_update(A: sp.csr_matrix, f: np.ndarray, g: np.ndarray, seeds: np.ndarray,
+                    f_mins: np.ndarray, f_maxs: np.ndarray):
+    """Free minima and maxima of ``g``, given those of ``f`` (what :func:`free_extrema` of
+    ``g`` returns). Whether a vertex is an extremum depends only on its value and its
+    neighbours', so only the vertices that changed and their neighbours are looked at again
+    (all vertices when many changed)."""
+    n = len(g)
+    changed = np.flatnonzero(g != f)            # NaN counts as changed: looked at again
+    if len(changed) == 0:
+        return f_mins, f_maxs
+    if len(changed) > max(64, n // 100):
+        return free_extrema(A, g, seeds)
+    near = unique_ints(np.concatenate([changed, A[changed].indices.astype(np.int64)]))
+    near = near[~np.isin(near, seeds)]
+    out = []
+    for old, test in ((f_mins, is_strict_min), (f_maxs, is_strict_max)):
+        keep = old[~np.isin(old, near)]
+        new = near[test(A, g, near)] if len(near) else near
+        out.append(np.sort(np.concatenate([keep, new])))
+    return out[0], out[1]
 
 
 def remove_free_extrema(adjacency: sp.spmatrix, values: np.ndarray, constrained: np.ndarray):
@@ -309,20 +400,25 @@ def remove_free_extrema(adjacency: sp.spmatrix, values: np.ndarray, constrained:
     :class:`StageError` (only a non-2-connected edge graph, e.g. a pinched non-manifold
     vertex, or values closer than floating point can order, can cause one).
     """
-    A = sp.csr_matrix(adjacency)
+    A = adjacency if isinstance(adjacency, sp.csr_matrix) else sp.csr_matrix(adjacency)
     f = np.asarray(values, dtype=np.float64)
     g = f.copy()
-    seeds = np.unique(np.asarray(constrained, dtype=np.int64))
-    mins, maxs = free_extrema(A, g, seeds)
-    before = {"minima": int(len(mins)), "maxima": int(len(maxs))}
+    seeds = unique_ints(np.asarray(constrained, dtype=np.int64).reshape(-1))
+    f_mins, f_maxs = free_extrema(A, f, seeds)
+    before = {"minima": int(len(f_mins)), "maxima": int(len(f_maxs))}
     filled = carved = regions = untied = 0
     span = float(f.max() - f.min()) if len(f) else 0.0
-    if len(mins) or len(maxs):
+    if len(f_mins) or len(f_maxs):
+        # each step gets the free extrema of g as it then is: those of f, recomputed only
+        # around the vertices that changed (an extremum depends on a vertex and its neighbours)
         untied = _untie(g, seeds, span)
-        filled, r1 = _st_pass(A, g, seeds, True, span)
-        carved, r2 = _st_pass(A, g, seeds, False, span)
+        mins, maxs = _extrema_update(A, f, g, seeds, f_mins, f_maxs) if untied else (f_mins, f_maxs)
+        filled, r1 = _st_pass(A, g, seeds, True, span, extrema=mins)
+        if filled:
+            mins, maxs = _extrema_update(A, f, g, seeds, f_mins, f_maxs)
+        carved, r2 = _st_pass(A, g, seeds, False, span, extrema=maxs)
         regions = r1 + r2
-        mins, maxs = free_extrema(A, g, seeds)
+        mins, maxs = _extrema_update(A, f, g, seeds, f_mins, f_maxs)
         if len(mins) or len(maxs):
             raise StageError(f"harmonic: {len(mins)} free minima and {len(maxs)} free maxima remain "
                              f"after the repair (please report this mesh)")

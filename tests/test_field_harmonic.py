@@ -175,3 +175,125 @@ def test_repair_random_fields_with_ties(seed):
 def test_bad_endpoints_are_clear_errors(fox, ep, match):
     with pytest.raises(StageError, match=match):
         HarmonicField().run(fox, ep)
+
+
+# -- the fast extremum helpers give exactly what their direct definitions give -----------------
+
+def _reference_rank(values):
+    """(value, id) rank by a two-key lexsort: the definition sos_rank must reproduce."""
+    values = np.asarray(values, dtype=np.float64)
+    order = np.lexsort((np.arange(len(values)), values))
+    rank = np.empty(len(values), dtype=np.int64)
+    rank[order] = np.arange(len(values))
+    return rank
+
+
+def _reference_extrema(A, values):
+    """Strict minima / maxima straight from the rank: below / above every neighbour."""
+    import scipy.sparse as sp
+
+    A = sp.csr_matrix(A)
+    rank = _reference_rank(values)
+    mins, maxs = [], []
+    for v in range(A.shape[0]):
+        nb = rank[A.indices[A.indptr[v]:A.indptr[v + 1]]]
+        if not len(nb) or rank[v] < nb.min():
+            mins.append(v)
+        if not len(nb) or rank[v] > nb.max():
+            maxs.append(v)
+    return np.array(mins, dtype=np.int64), np.array(maxs, dtype=np.int64)
+
+
+def _random_graph(rng, n, density):
+    import scipy.sparse as sp
+
+    m = int(density * n)
+    a, b = rng.integers(0, n, m), rng.integers(0, n, m)
+    keep = a != b
+    a, b = a[keep], b[keep]
+    return sp.coo_matrix((np.ones(2 * len(a)), (np.r_[a, b], np.r_[b, a])), shape=(n, n)).tocsr()
+
+
+def _random_values(rng, n, kind):
+    if kind == "ties":
+        return rng.choice([-0.0, 0.0, 1.0, 2.0], size=n)
+    if kind == "nan":
+        return rng.choice([np.nan, -np.inf, -0.0, 0.0, 1.0, np.inf], size=n)
+    if kind == "constant":
+        return np.zeros(n)
+    return rng.normal(size=n)
+
+
+@pytest.mark.parametrize("kind", ["generic", "ties", "nan", "constant"])
+def test_sos_rank_is_the_lexsort_rank(kind):
+    from skelframe_plugins.extrema import sos_order, sos_rank
+
+    rng = np.random.default_rng(3)
+    for n in [0, 1, 2, 7, 100, 5000]:
+        f = _random_values(rng, n, kind)
+        r = sos_rank(f)
+        assert r.dtype == np.int64
+        np.testing.assert_array_equal(r, _reference_rank(f))
+        np.testing.assert_array_equal(sos_order(f), np.lexsort((np.arange(n), f)))
+
+
+@pytest.mark.parametrize("density", [0.5, 2.0, 8.0])      # isolated, low-degree, all degree >= 4
+@pytest.mark.parametrize("kind", ["generic", "ties", "nan", "constant"])
+def test_extremum_helpers_match_their_definitions(density, kind):
+    from skelframe_plugins.extrema import is_strict_min, neighbour_rank_bounds, sos_rank
+
+    rng = np.random.default_rng(int(density * 10) + len(kind))
+    for _ in range(40):
+        n = int(rng.integers(1, 80))
+        A = _random_graph(rng, n, density)
+        f = _random_values(rng, n, kind)
+        ref_min, ref_max = _reference_extrema(A, f)
+        for got in (local_extrema(A, f), local_extrema(A, f, rank=sos_rank(f))):
+            for a, b in zip(got, (ref_min, ref_max)):
+                assert a.dtype == np.int64
+                np.testing.assert_array_equal(a, b)
+        lo, hi = neighbour_rank_bounds(A, sos_rank(f))
+        r = _reference_rank(f)
+        np.testing.assert_array_equal(r < lo, np.isin(np.arange(n), ref_min))
+        np.testing.assert_array_equal(r > hi, np.isin(np.arange(n), ref_max))
+        c = rng.integers(0, n, 3)
+        fm, fx = free_extrema(A, f, c)
+        np.testing.assert_array_equal(fm, np.setdiff1d(ref_min, c))
+        np.testing.assert_array_equal(fx, np.setdiff1d(ref_max, c))
+        v = rng.integers(-n, n, 6)
+        np.testing.assert_array_equal(is_strict_min(A, f, v), np.isin(v % n, ref_min))
+        np.testing.assert_array_equal(is_strict_max(A, f, v), np.isin(v % n, ref_max))
+        np.testing.assert_array_equal(is_strict_max(A, f, v, rank=sos_rank(f)),
+                                      np.isin(v % n, ref_max))
+        assert is_strict_max(A, f, np.zeros(0, np.int64)).shape == (0,)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_local_stuck_search_equals_the_global_one(monkeypatch, seed):
+    # the stuck set grown from the free extrema is the one the breadth-first search from the
+    # seeds finds, so the repair is the same either way (bit for bit)
+    import skelframe_plugins.field_harmonic as fh
+
+    v, faces = icosphere(3)
+    mesh = Mesh(v, faces)
+    rng = np.random.default_rng(seed)
+    n = mesh.n_vertices
+    z = mesh.vertices[:, 2]
+    f = z + (0.3 if seed % 2 else 0.02) * rng.normal(size=n)
+    if seed % 4 == 3:
+        f = np.round(f, 1)                                   # plateaus: the untie step too
+    fixed = rng.choice(n, size=2 + seed % 4, replace=False)
+    f[fixed[0]], f[fixed[1]] = -2.0, 2.0
+    A = mesh.adjacency
+    for up in (True, False):
+        local = fh._stuck_vertices(A, f, fixed, up, None)
+        assert len(local) > 0
+        monkeypatch.setattr(fh, "_grow_stuck", lambda *a: None)
+        np.testing.assert_array_equal(fh._stuck_vertices(A, f, fixed, up, None), local)
+        monkeypatch.undo()
+    g_local, rep_local = remove_free_extrema(A, f, fixed)
+    monkeypatch.setattr(fh, "_grow_stuck", lambda *a: None)       # always the global search
+    monkeypatch.setattr(fh, "_extrema_update",                    # always a full recount
+                        lambda A, f, g, seeds, a, b: free_extrema(A, g, seeds))
+    g_global, rep_global = remove_free_extrema(A, f, fixed)
+    assert g_local.tobytes() == g_global.tobytes() and rep_local == rep_global
