@@ -254,7 +254,7 @@ def _verify_candidates(mesh, head, d, kept, kp, rejected):
     from .laplacian import DirichletFactor, laplacian, remember_solution
 
     field = HarmonicField()
-    check_reachable(mesh.adjacency, np.concatenate([[head], kept]).astype(np.int64))
+    check_reachable(mesh.adjacency, np.concatenate([[head], kept]).astype(np.int64), mesh.components)
     L = laplacian(mesh, field.laplacian)
     fixed = np.concatenate([[head], kept]).astype(np.int64)
     vals = np.concatenate([[0.0], d[kept]])

@@ -25,13 +25,14 @@ from skelframe.stages import FieldSolver
 from skelframe.uniq import unique_ints
 
 from .extrema import free_extrema, is_strict_max, is_strict_min, sos_order, sos_rank
-from .laplacian import LAPLACIANS, SOLVERS, laplacian, recall_solution, solve_dirichlet
+from .laplacian import LAPLACIANS, SOLVERS, laplacian, recall_solution, resolve_solver, solve_dirichlet
 
 __all__ = ["HarmonicField", "harmonic_field", "remove_free_extrema", "check_reachable"]
 
 # -- pure functions -------------------------------------------------------------------------
 
-def check_reachable(adjacency: sp.spmatrix, constrained: np.ndarray) -> None:
+def check_reachable(adjacency: sp.spmatrix, constrained: np.ndarray,
+                    components: tuple[int, np.ndarray] | None = None) -> None:
     """Raise :class:`StageError` unless every vertex is connected to a constrained vertex.
 
     A connected component without a Dirichlet vertex makes the Laplace system singular
@@ -41,9 +42,11 @@ def check_reachable(adjacency: sp.spmatrix, constrained: np.ndarray) -> None:
     ----------
     adjacency : (n, n) sparse
     constrained : (k,) int64
+    components : (int, (n,) int64), optional
+        ``connected_components`` of ``adjacency`` if already known (``Mesh.components``).
     """
     n = adjacency.shape[0]
-    ncomp, label = connected_components(adjacency, directed=False)
+    ncomp, label = components if components is not None else connected_components(adjacency, directed=False)
     if ncomp == 1:
         return
     ok = np.zeros(ncomp, dtype=bool)
@@ -459,7 +462,7 @@ def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: 
         report and the raw free-extremum counts.
     """
     fixed = np.asarray(fixed, dtype=np.int64)
-    check_reachable(mesh.adjacency, fixed)
+    check_reachable(mesh.adjacency, fixed, mesh.components)
     t0 = time.perf_counter()
     L = laplacian(mesh, laplacian_kind)
     t1 = time.perf_counter()
@@ -468,7 +471,7 @@ def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: 
     if f is None:
         f = solve_dirichlet(L, fixed, values, solver=solver)
     t2 = time.perf_counter()
-    info = {"laplacian": laplacian_kind, "solver": "superlu-mmd" if solver == "auto" else solver,
+    info = {"laplacian": laplacian_kind, "solver": resolve_solver(solver),
             "seconds_laplacian": round(t1 - t0, 6), "seconds_solve": round(t2 - t1, 6),
             "solve_reused": reused}
     if repair:

@@ -46,4 +46,6 @@ def surface_distance(mesh, source: int) -> np.ndarray:
     from scipy.sparse.csgraph import dijkstra
 
     s = check_vertex(mesh, source, "source vertex")
-    return np.asarray(dijkstra(mesh.edge_graph, directed=False, indices=s), dtype=np.float64)
+    # edge_graph is symmetric: directed=True reads it as it is (directed=False would build
+    # its symmetrised copy first, a third of the time at 1M faces)
+    return np.asarray(dijkstra(mesh.edge_graph, directed=True, indices=s), dtype=np.float64)

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from .errors import MeshError
-from .uniq import edge_keys, unique_ints
+from .uniq import unique_ints
 
 __all__ = ["Mesh", "Endpoints", "ScalarField", "ContourGraph", "Skeleton", "Rig"]
 
@@ -71,35 +71,63 @@ class Mesh:
 
     @cached_property
     def edges(self) -> np.ndarray:
-        """(e, 2) int64 unique undirected edges, each sorted (low index first)."""
-        n = np.int64(max(self.n_vertices, 1))
-        key = unique_ints(edge_keys(self.faces, n))
-        return _readonly(np.stack([key // n, key % n], axis=1))
+        """(e, 2) int64 unique undirected edges, each sorted (low index first), in order.
+
+        A face with a repeated vertex adds no edge from a vertex to itself.
+        """
+        A = self.adjacency
+        rows = np.repeat(np.arange(self.n_vertices, dtype=np.int64), np.diff(A.indptr))
+        cols = A.indices.astype(np.int64)
+        up = cols > rows
+        return _readonly(np.stack([rows[up], cols[up]], axis=1))
 
     @cached_property
     def adjacency(self):
-        """(n, n) scipy.sparse.csr_matrix, 1 where two vertices share an edge."""
+        """(n, n) scipy.sparse.csr_matrix, 1 where two vertices share an edge (no diagonal)."""
         import scipy.sparse as sp
 
-        e = self.edges
         n = self.n_vertices
-        data = np.ones(2 * len(e), dtype=np.float64)
-        rows = np.concatenate([e[:, 0], e[:, 1]])
-        cols = np.concatenate([e[:, 1], e[:, 0]])
-        return sp.csr_matrix((data, (rows, cols)), shape=(n, n))
+        nn = np.int64(max(n, 1))
+        f = self.faces
+        a = f.ravel()
+        b = f[:, [1, 2, 0]].ravel()
+        # every side in both directions, as sorted 1-D keys row * n + col: one sort gives the
+        # CSR structure directly (rows ascending, columns ascending in each row)
+        key = unique_ints(np.concatenate([a * nn + b, b * nn + a]))
+        rows = key // nn
+        cols = key - rows * nn
+        keep = rows != cols
+        rows, cols = rows[keep], cols[keep]
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+        small = np.int32 if len(cols) < 2**31 and n < 2**31 else np.int64
+        return sp.csr_matrix((np.ones(len(cols)), cols.astype(small), indptr.astype(small)), shape=(n, n))
+
+    @cached_property
+    def components(self) -> tuple[int, np.ndarray]:
+        """Connected components of the edge graph: ``(count, labels (n,) int64)``.
+
+        Unreferenced vertices are components of their own.
+        """
+        from scipy.sparse.csgraph import connected_components
+
+        count, labels = connected_components(self.adjacency, directed=False)
+        return int(count), _readonly(labels.astype(np.int64))
 
     @cached_property
     def edge_graph(self):
-        """(n, n) scipy.sparse.csr_matrix of Euclidean edge lengths (for Dijkstra)."""
+        """(n, n) scipy.sparse.csr_matrix of Euclidean edge lengths (for Dijkstra), symmetric."""
         import scipy.sparse as sp
 
-        e = self.edges
-        n = self.n_vertices
-        w = np.linalg.norm(self.vertices[e[:, 0]] - self.vertices[e[:, 1]], axis=1)
+        A = self.adjacency
+        rows = np.repeat(np.arange(self.n_vertices), np.diff(A.indptr))
+        # np.take(axis=0) gathers rows 2-4x faster than fancy indexing here
+        d = np.take(self.vertices, rows, axis=0)
+        d -= np.take(self.vertices, A.indices, axis=0)
+        w = np.sqrt(np.einsum("ij,ij->i", d, d))
         # a zero-length edge would read as "no edge" in a sparse matrix
         w = np.maximum(w, np.finfo(float).tiny)
-        g = sp.coo_matrix((w, (e[:, 0], e[:, 1])), shape=(n, n))
-        return (g + g.T).tocsr()
+        return sp.csr_matrix((w, A.indices, A.indptr), shape=A.shape)
 
     @cached_property
     def face_areas(self) -> np.ndarray:

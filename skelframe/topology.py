@@ -4,7 +4,6 @@ from __future__ import annotations
 import weakref
 
 import numpy as np
-from scipy.sparse.csgraph import connected_components
 
 from .artifacts import Mesh
 from .uniq import count_distinct, edge_keys, unique_counts
@@ -21,7 +20,7 @@ def face_components(mesh: Mesh) -> tuple[int, np.ndarray]:
     labels : (n,) int64
         Component of each vertex (unreferenced vertices get their own component).
     """
-    count, labels = connected_components(mesh.adjacency, directed=False)
+    count, labels = mesh.components
     used = np.zeros(mesh.n_vertices, dtype=bool)
     used[mesh.faces.ravel()] = True
     return count_distinct(labels[used], count), labels.astype(np.int64)

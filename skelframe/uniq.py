@@ -70,7 +70,7 @@ def edge_keys(faces: np.ndarray, n: int) -> np.ndarray:
         edge shared by two faces appears twice. 1-D keys sort ten times faster than rows.
     """
     f = np.asarray(faces, dtype=np.int64)
-    g = np.roll(f, -1, axis=1)
+    g = f[:, [1, 2, 0]]                  # (np.roll is several times slower)
     lo = np.minimum(f, g)
     lo *= np.int64(n)
     lo += np.maximum(f, g)
