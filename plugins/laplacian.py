@@ -24,7 +24,7 @@ from skelframe.errors import ConfigError, StageError
 
 __all__ = ["LAPLACIANS", "SOLVERS", "laplacian", "cotangent_laplacian", "intrinsic_laplacian",
            "solve_dirichlet", "cholespy_available", "cholmod_available", "resolve_solver",
-           "factorize", "DirichletFactor", "remember_solution", "recall_solution"]
+           "factorize", "free_block_lower", "DirichletFactor", "remember_solution", "recall_solution"]
 
 LAPLACIANS = ("intrinsic", "cotangent")
 #: ``auto`` is CHOLMOD's supernodal Cholesky when the optional package cvxopt is installed
@@ -158,14 +158,18 @@ class _CholmodFactor:
     Laplacians it is 2.5-3x faster than SuperLU (measured: horse 0.09 s against 0.24 s).
     """
 
-    def __init__(self, A: sp.spmatrix):
+    def __init__(self, A: sp.spmatrix | None = None, lower: tuple | None = None):
+        """Factor ``A``, or the matrix given by its lower-triangle triplets ``(rows, cols, values, size)``."""
         try:
             import cvxopt
             from cvxopt import cholmod
         except ImportError as exc:   # optional: fail on first use with the original error
             raise StageError(f"solver 'cholmod' needs the package cvxopt: pip install skelframe[cholmod] ({exc})") from None
-        low = sp.tril(A, format="coo")     # CHOLMOD reads the lower triangle
-        M = cvxopt.spmatrix(low.data, low.row.astype(np.int64), low.col.astype(np.int64), A.shape)
+        if lower is None:
+            low = sp.tril(A, format="coo")     # CHOLMOD reads the lower triangle
+            lower = (low.row, low.col, low.data, A.shape[0])
+        r, c, x, size = lower
+        M = cvxopt.spmatrix(x, np.asarray(r, dtype=np.int64), np.asarray(c, dtype=np.int64), (size, size))
         self._cvxopt, self._cholmod = cvxopt, cholmod
         self._F = cholmod.symbolic(M)
         try:
@@ -177,6 +181,29 @@ class _CholmodFactor:
         B = self._cvxopt.matrix(np.asarray(b, dtype=np.float64))
         self._cholmod.solve(self._F, B)
         return np.array(B).reshape(np.shape(b))
+
+
+def free_block_lower(L: sp.csr_matrix, free: np.ndarray) -> tuple:
+    """Lower-triangle triplets of ``L[free][:, free]``, straight from ``L``'s CSR arrays.
+
+    One vectorised pass over the non-zeros instead of two fancy-indexing copies, a ``tril``
+    and format conversions (a third of a second at 1M faces).
+
+    Returns
+    -------
+    rows, cols : (z,) int64
+        Indices into ``free``, ``cols <= rows``.
+    values : (z,) float64
+    size : int
+    """
+    L = sp.csr_matrix(L)
+    n = L.shape[0]
+    new = np.full(n, -1, dtype=np.int64)
+    new[free] = np.arange(len(free))
+    r = new[np.repeat(np.arange(n), np.diff(L.indptr))]
+    c = new[L.indices]
+    keep = (c >= 0) & (c <= r)          # c <= r also drops r == -1, as c >= 0 there
+    return r[keep], c[keep], L.data[keep], len(free)
 
 
 def factorize(A: sp.spmatrix, solver: str = "auto"):
@@ -255,11 +282,11 @@ def solve_dirichlet(L: sp.spmatrix, fixed: np.ndarray, values: np.ndarray,
     u[fixed] = values
     if len(free) == 0:
         return u
+    if solver in FACTORING:
+        return DirichletFactor(L, fixed, solver).solve(values)
     A = L[free][:, free].tocsc()
     b = -(L[free][:, fixed] @ values)
-    if solver in FACTORING:
-        x = factorize(A, solver).solve(b)
-    elif solver == "spsolve":
+    if solver == "spsolve":
         from scipy.sparse.linalg import spsolve
 
         x = spsolve(A, b)
@@ -321,9 +348,12 @@ class DirichletFactor:
         is_free = np.ones(n, dtype=bool)
         is_free[self.fixed] = False
         self.free = np.flatnonzero(is_free)
-        self.Lfc = self.L[self.free][:, self.fixed]
+        # L is symmetric: its few fixed rows, transposed, are the free-by-fixed block
+        self.Lfc = sp.csr_matrix(self.L[self.fixed].T)[self.free]
         self._lu = None
-        if solver in FACTORING and len(self.free):
+        if solver == "cholmod" and len(self.free):
+            self._lu = _CholmodFactor(lower=free_block_lower(self.L, self.free))
+        elif solver in FACTORING and len(self.free):
             self._lu = factorize(self.L[self.free][:, self.free], solver)
         self._phi: dict = {}
 
