@@ -25,7 +25,8 @@ from skelframe.stages import FieldSolver
 from skelframe.uniq import unique_ints
 
 from .extrema import free_extrema, is_strict_max, is_strict_min, sos_order, sos_rank
-from .laplacian import LAPLACIANS, SOLVERS, laplacian, recall_solution, resolve_solver, solve_dirichlet
+from .laplacian import (LAPLACIANS, SOLVERS, laplacian, laplacian_source, recall_solution, resolve_solver,
+                        solve_dirichlet)
 
 __all__ = ["HarmonicField", "harmonic_field", "remove_free_extrema", "check_reachable"]
 
@@ -471,7 +472,8 @@ def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: 
     if f is None:
         f = solve_dirichlet(L, fixed, values, solver=solver)
     t2 = time.perf_counter()
-    info = {"laplacian": laplacian_kind, "solver": resolve_solver(solver),
+    info = {"laplacian": laplacian_kind, "laplacian_source": laplacian_source(mesh, laplacian_kind),
+            "solver": resolve_solver(solver),
             "seconds_laplacian": round(t1 - t0, 6), "seconds_solve": round(t2 - t1, 6),
             "solve_reused": reused}
     if repair:

@@ -83,6 +83,9 @@ class RadialTemplate(Template):
         e2 = np.cross(up, e1)
 
         def angle(w):
+            if w == ref:
+                # exactly 0: computed, it is +-1e-16 and could wrap to 2 pi, renaming every arm
+                return 0.0
             d = lines[w].at(0.5) - centre
             return float(np.arctan2(d @ e2, d @ e1)) % (2 * np.pi)
 

@@ -130,3 +130,17 @@ def test_bipeds_face_where_their_feet_point(load_shared, name, forward):
     j = joints(res)
     left = np.cross(fr["up"], fr["forward"])
     assert (j["hand_l"] - j["hand_r"]) @ left > 0
+
+
+def test_radial_arm_names_survive_rounding_noise(load_shared):
+    # the first arm's own angle is ~1e-16 and used to wrap to 2 pi under noise of that size,
+    # renaming every arm (the flamingo's toes changed names with a 1e-13 change of Laplacian)
+    mesh, row = load_shared("flamingo")
+    runs = []
+    for seed in range(6):
+        noise = np.random.default_rng(seed).normal(scale=1e-13 * mesh.scale, size=mesh.vertices.shape)
+        m = Mesh(mesh.vertices + noise, mesh.faces)
+        runs.append(Pipeline({"template": {"name": "radial"}}).run(m, row["head"]).skeleton)
+    for sk in runs[1:]:
+        assert list(sk.names) == list(runs[0].names)
+        assert np.abs(sk.joints - runs[0].joints).max() < 1e-9 * mesh.scale
