@@ -2,10 +2,12 @@
 import networkx as nx
 import numpy as np
 import pytest
-
+import skelframe_plugins.reeb_graph as rg
 from _meshes import level_set_components, plate_with_holes, torus
 from conftest import icosphere
 from skelframe_plugins.reeb_graph import critical_vertices, reeb_graph
+
+from skelframe.errors import StageError
 
 
 def _kinds(G):
@@ -96,3 +98,111 @@ def test_open_surface_with_boundary():
     f = V[:, 2] + 1e-3 * V[:, 0]
     G = reeb_graph(F2, f)
     _check_against_brute_force(F2, f, G)
+
+
+# -- internals of the fast implementation ----------------------------------------------------
+
+
+def _sos_rank(f):
+    order = np.lexsort((np.arange(len(f)), f))
+    rank = np.empty(len(f), dtype=np.int64)
+    rank[order] = np.arange(len(f))
+    return rank
+
+
+def _test_meshes():
+    V, F = icosphere(2)
+    yield F, np.random.default_rng(0).normal(size=len(V))                # closed, many levels
+    keep = V[F].mean(axis=1)[:, 2] < 0.6
+    yield F[keep], V[:, 2] + 1e-3 * V[:, 0]                             # boundary
+    V, F = plate_with_holes(2, seed=3)
+    yield F, np.random.default_rng(1).normal(size=len(V))                # genus 2
+    # a fin: three triangles on the edge (0, 1), which is non-manifold
+    yield np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4], [2, 3, 4]]), np.array([0.0, 1, 2, 3, 4])
+
+
+def _same_graph(A, B):
+    assert list(A.nodes(data=True)) == list(B.nodes(data=True))
+    assert A.graph == B.graph
+    ea, eb = list(A.edges(keys=True, data=True)), list(B.edges(keys=True, data=True))
+    assert [e[:3] for e in ea] == [e[:3] for e in eb]
+    for (*_, da), (*_, db) in zip(ea, eb):
+        assert list(da) == list(db)
+        for name in da:
+            if isinstance(da[name], np.ndarray):
+                assert da[name].dtype == db[name].dtype and np.array_equal(da[name], db[name])
+            else:
+                assert da[name] == db[name]
+
+
+def test_sorted_corners_sorts_by_rank_and_drops_flat_faces():
+    rank = np.array([3, 0, 4, 1, 2])
+    F = np.array([[0, 1, 2], [2, 2, 3], [4, 3, 0], [1, 3, 1]])
+    ra, rb, rc = rg._sorted_corners(F, rank)
+    assert np.array_equal(np.stack([ra, rb, rc], 1), [[0, 3, 4], [1, 2, 3]])
+
+
+def test_critical_levels_agree_with_critical_vertices():
+    """The rank-space candidates (bincount of middle corners, one half-edge sort) are the
+    candidates of the direct definition."""
+    for F, f in _test_meshes():
+        n = len(f)
+        rank = _sos_rank(f)
+        order = np.argsort(rank)
+        ra, rb, rc = rg._sorted_corners(F, rank)
+        edge, _, B = rg._sorted_half_edges(ra, rb, rc, n)
+        same = np.zeros(len(edge) + 1, dtype=bool)
+        same[1:-1] = edge[1:] == edge[:-1]
+        is_level = rg._critical_levels(ra, rb, rc, edge, same, B, n)
+        assert np.array_equal(np.sort(order[np.flatnonzero(is_level)]), critical_vertices(F, rank, n))
+
+
+def test_vertex_link_switches_against_a_loop():
+    V, F = icosphere(1)
+    rank = _sos_rank(np.random.default_rng(5).normal(size=len(V)))
+    want = np.zeros(len(V), dtype=np.int64)
+    for tri in F:
+        for c in range(3):
+            v, p, q = tri[c], tri[(c + 1) % 3], tri[(c + 2) % 3]
+            want[v] += (rank[p] < rank[v]) != (rank[q] < rank[v])
+    assert np.array_equal(rg.vertex_link_switches(F, rank, len(V)), want)
+
+
+@pytest.mark.parametrize("pack_bits", [rg._PACK_BITS, 0])
+def test_sort_with_index_is_a_stable_argsort(monkeypatch, pack_bits):
+    monkeypatch.setattr(rg, "_PACK_BITS", pack_bits)
+    keys = np.random.default_rng(2).integers(0, 50, 1000)
+    s, perm = rg._sort_with_index(keys, 49)
+    assert np.array_equal(perm, np.argsort(keys, kind="stable"))
+    assert np.array_equal(s, keys[perm])
+
+
+@pytest.mark.parametrize("pack_bits, radix_max", [(0, 0), (0, 1 << 16), (rg._PACK_BITS, 0), (rg._PACK_BITS, 1)])
+def test_fallbacks_give_the_same_graph(monkeypatch, pack_bits, radix_max):
+    """The argsort paths that only meshes too big for the packed sorts take, and the packed
+    grouping of many sub-arcs, give the graph of the default paths."""
+    cases = [(F, f) for F, f in _test_meshes()][:3]
+    want = [reeb_graph(F, f) for F, f in cases]
+    monkeypatch.setattr(rg, "_PACK_BITS", pack_bits)
+    monkeypatch.setattr(rg, "_RADIX_MAX", radix_max)
+    for (F, f), G in zip(cases, want):
+        _same_graph(reeb_graph(F, f), G)
+
+
+def test_rank_must_be_a_permutation():
+    V, F = icosphere(1)
+    f = V[:, 2]
+    rank = _sos_rank(f)
+    _same_graph(reeb_graph(F, f, rank), reeb_graph(F, f))
+    bad = rank.copy()
+    bad[0] = bad[1]
+    with pytest.raises(ValueError):
+        reeb_graph(F, f, bad)
+    with pytest.raises(ValueError):
+        reeb_graph(F, f, rank[:-1])
+
+
+def test_an_edge_in_three_triangles_is_refused():
+    F, f = list(_test_meshes())[-1]
+    with pytest.raises(StageError):
+        reeb_graph(F, f)
