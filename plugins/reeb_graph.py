@@ -359,7 +359,7 @@ def reeb_graph(faces: np.ndarray, values: np.ndarray, rank: np.ndarray | None = 
         nodes at the arc's lower and upper end), ``f_lo``/``f_hi``, ``tris`` ``(p,)`` triangle
         ids and ``span`` ``(p, 2)`` value intervals of the pieces of surface the arc stands
         for (a triangle cut by a critical level belongs to several arcs, each for its part).
-        Triangle ids count the faces without a repeated vertex, in their order.
+        Triangle ids index ``faces`` (faces with a repeated vertex belong to no arc).
         Graph attribute ``loops``: the first Betti number of the graph.
 
     Raises
@@ -381,6 +381,9 @@ def reeb_graph(faces: np.ndarray, values: np.ndarray, rank: np.ndarray | None = 
         if rank.shape != (n,):
             raise ValueError(f"contour graph: rank has shape {rank.shape}, expected ({n},)")
         order = _inverse_permutation(rank)           # order[r]: the vertex of rank r
+    flat = (faces[:, 0] == faces[:, 1]) | (faces[:, 1] == faces[:, 2]) | (faces[:, 0] == faces[:, 2])
+    # ids of the faces _sorted_corners keeps (None: all), so arcs name the caller's faces
+    face_ids = np.flatnonzero(~flat) if flat.any() else None
     ra, rb, rc = _sorted_corners(faces, rank)        # (m,) corner ranks, ra < rb < rc
     m = len(ra)
     if m == 0:
@@ -565,7 +568,7 @@ def reeb_graph(faces: np.ndarray, values: np.ndarray, rank: np.ndarray | None = 
     for e, s in zip(arcs, ends_at):
         idx = porder[start:stop[s - 1]]
         start = stop[s - 1]
-        e["tris"] = piece_tri[idx]
+        e["tris"] = piece_tri[idx] if face_ids is None else face_ids[piece_tri[idx]]
         e["span"] = span[idx]
     return G
 

@@ -206,3 +206,15 @@ def test_an_edge_in_three_triangles_is_refused():
     F, f = list(_test_meshes())[-1]
     with pytest.raises(StageError):
         reeb_graph(F, f)
+
+
+def test_arc_triangles_index_the_callers_faces_when_some_are_degenerate():
+    v, f = icosphere(2)
+    h = v[:, 1] + 0.3 * np.sin(3 * v[:, 0])
+    bad = np.array([[0, 0, 1], [2, 3, 3], [4, 5, 4]])
+    with_bad = np.vstack([bad, f[:40], bad, f[40:]])
+    G0, G1 = reeb_graph(f, h), reeb_graph(with_bad, h)
+    assert G0.number_of_edges() == G1.number_of_edges()
+    for (_, _, a), (_, _, b) in zip(G0.edges(data=True), G1.edges(data=True)):
+        # the same triangles, named by their row in the faces that were passed in
+        assert np.array_equal(f[a["tris"]], with_bad[b["tris"]])
