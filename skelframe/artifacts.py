@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from .errors import MeshError
-from .uniq import unique_ints
+from .uniq import edge_keys, unique_counts
 
 __all__ = ["Mesh", "Endpoints", "ScalarField", "ContourGraph", "Skeleton", "Rig"]
 
@@ -70,38 +70,55 @@ class Mesh:
         return int(self.faces.shape[0])
 
     @cached_property
+    def edge_counts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every distinct side of the faces and how many faces use it.
+
+        Returns
+        -------
+        keys : (e,) int64
+            ``lo * n + hi`` for the side's vertex ids ``lo <= hi``, increasing (``lo == hi``
+            for a face with a repeated vertex).
+        counts : (e,) int64
+            1 on a boundary, 2 inside a manifold, 3 or more at a non-manifold edge.
+        """
+        keys, counts = unique_counts(edge_keys(self.faces, max(self.n_vertices, 1)))
+        return _readonly(keys), _readonly(counts)
+
+    @cached_property
     def edges(self) -> np.ndarray:
         """(e, 2) int64 unique undirected edges, each sorted (low index first), in order.
 
         A face with a repeated vertex adds no edge from a vertex to itself.
         """
-        A = self.adjacency
-        rows = np.repeat(np.arange(self.n_vertices, dtype=np.int64), np.diff(A.indptr))
-        cols = A.indices.astype(np.int64)
-        up = cols > rows
-        return _readonly(np.stack([rows[up], cols[up]], axis=1))
+        keys, _ = self.edge_counts
+        n = np.int64(max(self.n_vertices, 1))
+        lo = keys // n
+        hi = keys - lo * n
+        keep = lo != hi
+        return _readonly(np.stack([lo[keep], hi[keep]], axis=1))
+
+    def _symmetric(self, data: np.ndarray):
+        """(n, n) CSR with ``data[k]`` at both ``(i, j)`` and ``(j, i)`` of ``edges[k]``.
+
+        Lower halves first, then upper: with the edges in key order, every row then comes
+        out with increasing columns, so scipy's linear-time COO->CSR pass gives a canonical
+        matrix without sorting (the rows of edges ``(c, r)``, ``c < r``, come in increasing
+        ``c``, then those of ``(r, c)``, ``c > r``).
+        """
+        import scipy.sparse as sp
+
+        e = self.edges
+        rows = np.concatenate([e[:, 1], e[:, 0]])
+        cols = np.concatenate([e[:, 0], e[:, 1]])
+        n = self.n_vertices
+        A = sp.coo_matrix((np.concatenate([data, data]), (rows, cols)), shape=(n, n)).tocsr()
+        A.has_sorted_indices = True          # as argued above; saves a check of every row
+        return A
 
     @cached_property
     def adjacency(self):
         """(n, n) scipy.sparse.csr_matrix, 1 where two vertices share an edge (no diagonal)."""
-        import scipy.sparse as sp
-
-        n = self.n_vertices
-        nn = np.int64(max(n, 1))
-        f = self.faces
-        a = f.ravel()
-        b = f[:, [1, 2, 0]].ravel()
-        # every side in both directions, as sorted 1-D keys row * n + col: one sort gives the
-        # CSR structure directly (rows ascending, columns ascending in each row)
-        key = unique_ints(np.concatenate([a * nn + b, b * nn + a]))
-        rows = key // nn
-        cols = key - rows * nn
-        keep = rows != cols
-        rows, cols = rows[keep], cols[keep]
-        indptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-        small = np.int32 if len(cols) < 2**31 and n < 2**31 else np.int64
-        return sp.csr_matrix((np.ones(len(cols)), cols.astype(small), indptr.astype(small)), shape=(n, n))
+        return self._symmetric(np.ones(len(self.edges)))
 
     @cached_property
     def components(self) -> tuple[int, np.ndarray]:
@@ -117,17 +134,13 @@ class Mesh:
     @cached_property
     def edge_graph(self):
         """(n, n) scipy.sparse.csr_matrix of Euclidean edge lengths (for Dijkstra), symmetric."""
-        import scipy.sparse as sp
-
-        A = self.adjacency
-        rows = np.repeat(np.arange(self.n_vertices), np.diff(A.indptr))
+        e = self.edges
         # np.take(axis=0) gathers rows 2-4x faster than fancy indexing here
-        d = np.take(self.vertices, rows, axis=0)
-        d -= np.take(self.vertices, A.indices, axis=0)
+        d = np.take(self.vertices, e[:, 0], axis=0)
+        d -= np.take(self.vertices, e[:, 1], axis=0)
         w = np.sqrt(np.einsum("ij,ij->i", d, d))
         # a zero-length edge would read as "no edge" in a sparse matrix
-        w = np.maximum(w, np.finfo(float).tiny)
-        return sp.csr_matrix((w, A.indices, A.indptr), shape=A.shape)
+        return self._symmetric(np.maximum(w, np.finfo(float).tiny))
 
     @cached_property
     def face_areas(self) -> np.ndarray:

@@ -50,7 +50,9 @@ def _report(mesh: Mesh) -> dict:
     f = mesh.faces
     degenerate = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
     good = f[~degenerate]
-    _, counts = unique_counts(edge_keys(good, mesh.n_vertices))
+    keys, counts = mesh.edge_counts
+    if degenerate.any():            # rare: count the sides of the faces with an area only
+        keys, counts = unique_counts(edge_keys(good, mesh.n_vertices))
     used = np.zeros(mesh.n_vertices, dtype=bool)
     used[f.ravel()] = True
     comps, _ = face_components(mesh)
