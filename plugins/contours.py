@@ -38,19 +38,26 @@ def level_segments(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray,
     levels = np.asarray(levels, dtype=np.float64).reshape(-1)
     tris = np.asarray(tris, dtype=np.int64)
     span = np.asarray(span, dtype=np.float64).reshape(-1, 2)
-    lo_order = np.argsort(levels, kind="stable")
-    sl = levels[lo_order]
-    first = np.searchsorted(sl, span[:, 0], side="left")     # first level >= span start
-    stop = np.searchsorted(sl, span[:, 1], side="right")     # past the last level <= span end
-    count = np.maximum(stop - first, 0)
-    total = int(count.sum())
-    if total == 0:
+    if len(levels) == 1:
+        # one level (contact tests ask thousands of these): a mask, no pairing
+        lo_order = np.zeros(1, dtype=np.int64)
+        sl = levels
+        piece = np.flatnonzero((span[:, 0] <= levels[0]) & (levels[0] <= span[:, 1]))
+        lev = np.zeros(len(piece), dtype=np.int64)
+    else:
+        lo_order = np.argsort(levels, kind="stable")
+        sl = levels[lo_order]
+        first = np.searchsorted(sl, span[:, 0], side="left")     # first level >= span start
+        stop = np.searchsorted(sl, span[:, 1], side="right")     # past the last level <= span end
+        count = np.maximum(stop - first, 0)
+        total = int(count.sum())
+        piece = np.repeat(np.arange(len(tris)), count)
+        # position inside each piece's run of levels: 0, 1, ... count - 1
+        run_start = np.repeat(np.cumsum(count) - count, count)
+        lev = np.repeat(first, count) + (np.arange(total) - run_start)
+    if len(piece) == 0:
         z = np.zeros((0, 3))
         return np.zeros(0, dtype=np.int64), z, z.copy()
-    piece = np.repeat(np.arange(len(tris)), count)
-    # position inside each piece's run of levels: 0, 1, ... count - 1
-    run_start = np.repeat(np.cumsum(count) - count, count)
-    lev = np.repeat(first, count) + (np.arange(total) - run_start)
     t = sl[lev]
     tt = tris[piece]
     fv = values[faces[tt]]                          # (s, 3)
@@ -66,6 +73,8 @@ def level_segments(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray,
     p0 = a + s_ac * (c - a)
     p1 = np.where((t < fb)[:, None], a + s_ab * (b - a), b + s_bc * (c - b))
     keep = np.linalg.norm(p1 - p0, axis=1) > 0
+    if len(levels) == 1:
+        return lev[keep], p0[keep], p1[keep]
     # segments come piece by piece; order them by level (stable: piece order inside a level)
     so = np.argsort(lev[keep], kind="stable")
     return lo_order[lev[keep][so]], p0[keep][so], p1[keep][so]
