@@ -97,22 +97,45 @@ class Mesh:
         keep = lo != hi
         return _readonly(np.stack([lo[keep], hi[keep]], axis=1))
 
-    def _symmetric(self, data: np.ndarray):
-        """(n, n) CSR with ``data[k]`` at both ``(i, j)`` and ``(j, i)`` of ``edges[k]``.
+    @cached_property
+    def _symmetric_slots(self):
+        """The CSR structure of the edge graph, and which edge fills each of its slots.
 
-        Lower halves first, then upper: with the edges in key order, every row then comes
-        out with increasing columns, so scipy's linear-time COO->CSR pass gives a canonical
-        matrix without sorting (the rows of edges ``(c, r)``, ``c < r``, come in increasing
-        ``c``, then those of ``(r, c)``, ``c > r``).
+        Returns ``(indptr, indices, edge)``: slot ``s`` of the (n, n) symmetric CSR matrix
+        holds edge ``edge[s]`` of :attr:`edges`, columns increasing in every row. Row ``r``
+        holds first the edges ``(c, r)`` with ``c < r``, then the edges ``(r, c)``: the
+        second kind are already in order in :attr:`edges` (sorted by ``(lo, hi)``), the
+        first kind need one argsort by ``(hi, lo)``. Any symmetric per-edge matrix is then
+        one gather (:meth:`_symmetric`), with no COO->CSR conversion.
         """
+        e = self.edges
+        n, k = self.n_vertices, len(e)
+        lo, hi = e[:, 0], e[:, 1]
+        n_up = np.bincount(lo, minlength=n)          # row lo, column hi > lo
+        n_low = np.bincount(hi, minlength=n)         # row hi, column lo < hi
+        indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(n_up + n_low, out=indptr[1:])
+        ar = np.arange(k, dtype=np.int64)
+        slot_up = indptr[lo] + n_low[lo] + (ar - (np.cumsum(n_up) - n_up)[lo])
+        o = np.argsort(hi * np.int64(max(n, 1)) + lo)  # keys are distinct: any sort is stable
+        r = hi[o]
+        slot_low = indptr[r] + (ar - (np.cumsum(n_low) - n_low)[r])
+        small = np.int32 if 2 * k < 2**31 else np.int64
+        indices = np.empty(2 * k, dtype=small)
+        indices[slot_up] = hi
+        indices[slot_low] = lo[o]
+        edge = np.empty(2 * k, dtype=np.int64)
+        edge[slot_up] = ar
+        edge[slot_low] = o
+        return indptr.astype(small), indices, edge
+
+    def _symmetric(self, data: np.ndarray):
+        """(n, n) canonical CSR with ``data[k]`` at both ``(i, j)`` and ``(j, i)`` of ``edges[k]``."""
         import scipy.sparse as sp
 
-        e = self.edges
-        rows = np.concatenate([e[:, 1], e[:, 0]])
-        cols = np.concatenate([e[:, 0], e[:, 1]])
-        n = self.n_vertices
-        A = sp.coo_matrix((np.concatenate([data, data]), (rows, cols)), shape=(n, n)).tocsr()
-        A.has_sorted_indices = True          # as argued above; saves a check of every row
+        indptr, indices, edge = self._symmetric_slots
+        A = sp.csr_matrix((np.take(data, edge), indices, indptr), shape=(self.n_vertices,) * 2)
+        A.has_sorted_indices = True          # see _symmetric_slots; saves a check of every row
         return A
 
     @cached_property
