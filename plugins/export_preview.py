@@ -1,4 +1,8 @@
-"""Exporter ``png``: ``preview.png``, the skeleton drawn over the mesh from several sides."""
+"""Exporter ``png``: ``preview.png``, the skeleton drawn over the mesh from several sides.
+
+Drawn by :func:`skelframe.render.render_skeleton` with Pillow and a numpy z-buffer: writing
+it never imports matplotlib (a fraction of a second even in a fresh process).
+"""
 from __future__ import annotations
 
 from skelframe import hookimpl
@@ -8,7 +12,7 @@ VIEWS = ("front", "side", "top")
 
 
 class PreviewExporter(Exporter):
-    """preview.png: the skeleton over the shaded mesh, front and side (off-screen, no display)."""
+    """preview.png: the skeleton over the shaded mesh, front and side (off-screen, Pillow)."""
 
     name = "png"
     filename = "preview.png"
