@@ -22,21 +22,9 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("SKELFRAME_SHARED_DATA", ROOT.parent / "shared" / "data"))
-HEADS = {"fox": 148, "flamingo": 191, "rignet_2982": 483, "spot": 1487, "homer": 3026,
-         "horse": 11141, "tosca_gorilla": 12771, "brainstem": 16783}
+from _common import cpu_name, mesh_arg
+
 SKELFRAME = Path(sys.executable).with_name("skelframe")
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def one_run(path: Path, head: int, export: str | None) -> tuple[float, float, float]:
@@ -72,13 +60,7 @@ def main(argv=None) -> int:
     print("| mesh | faces | process (s) | timings.total (s) | peak MB |")
     print("|---|---|---|---|---|")
     for name in args.meshes:
-        if ":" in name:
-            spath, head = name.rsplit(":", 1)
-            path, head, name = Path(spath), int(head), Path(spath).stem
-        else:
-            path, head = SHARED / "meshes" / f"{name}.ply", HEADS.get(name)
-            if name == "fox" and not path.exists():
-                path = ROOT / "examples" / "fox" / "fox.ply"
+        path, head, name = mesh_arg(name)
         if not path.exists() or head is None:
             print(f"# {name}: not found, skipped", file=sys.stderr)
             continue

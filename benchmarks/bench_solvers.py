@@ -23,20 +23,7 @@ from pathlib import Path
 import numpy as np
 import scipy
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("SKELFRAME_SHARED_DATA", ROOT.parent / "shared" / "data"))
-HEADS = {"fox": 148, "flamingo": 191, "rignet_2982": 483, "spot": 1487, "homer": 3026,
-         "horse": 11141}
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+from _common import SHARED, cpu_name, mesh_arg
 
 
 def best_of(fn, repeat: int) -> tuple[float, np.ndarray]:
@@ -55,7 +42,7 @@ def main(argv=None) -> int:
                                              solve_dirichlet)
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("meshes", nargs="*", default=list(HEADS))
+    ap.add_argument("meshes", nargs="*", default=["fox", "flamingo", "rignet_2982", "spot", "homer", "horse"])
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
 
@@ -75,11 +62,7 @@ def main(argv=None) -> int:
     print("| mesh | vertices | constraints | laplacian (s) | " + " | ".join(solvers) + " | max diff |")
     print("|---|---|---|---|" + "---|" * len(solvers) + "---|")
     for name in args.meshes:
-        if ":" in name:
-            spath, head = name.rsplit(":", 1)
-            path, head, name = Path(spath), int(head), Path(spath).stem
-        else:
-            path, head = SHARED / "meshes" / f"{name}.ply", HEADS.get(name)
+        path, head, name = mesh_arg(name)
         if not path.exists() or head is None:
             print(f"# {name}: not found in {SHARED}, skipped", file=sys.stderr)
             continue
