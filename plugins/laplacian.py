@@ -23,15 +23,15 @@ import scipy.sparse as sp
 
 from skelframe.errors import ConfigError, StageError
 
-__all__ = ["LAPLACIANS", "SOLVERS", "laplacian", "laplacian_source", "cotangent_laplacian", "intrinsic_laplacian",
-           "solve_dirichlet", "cholespy_available", "cholmod_available", "resolve_solver",
+__all__ = ["LAPLACIANS", "SOLVERS", "laplacian", "laplacian_source", "cotangent_laplacian",
+           "intrinsic_laplacian", "solve_dirichlet", "cholespy_available", "cholmod_available", "resolve_solver",
            "factorize", "free_block_lower", "DirichletFactor", "remember_solution", "recall_solution"]
 
 LAPLACIANS = ("intrinsic", "cotangent")
 #: ``auto`` is CHOLMOD's supernodal Cholesky when the optional package cvxopt is installed
-#: (``pip install skelframe[cholmod]``; 0.09 s on the horse, 1.5 s at 1M faces), else SuperLU
-#: with the symmetric ordering (0.24 s and 4.8 s), the fastest with a permissive licence
-#: (benchmarks/bench_solvers.py, docs/performance.md)
+#: (``pip install skelframe[cholmod]``; 0.13 s on the horse, 1.8 s at 1M faces), else SuperLU
+#: with the symmetric ordering (0.27 s and 10 s), the fastest with a permissive licence
+#: (benchmarks/bench_solvers.py, docs/field-and-endpoints.md)
 SOLVERS = ("auto", "cholmod", "superlu-mmd", "superlu-colamd", "spsolve", "cholespy")
 #: the solvers that factor once and solve many times
 FACTORING = ("cholmod", "superlu-mmd", "superlu-colamd")
@@ -186,7 +186,8 @@ class _CholmodFactor:
     """CHOLMOD's Cholesky factor of a symmetric positive definite matrix (through cvxopt).
 
     CHOLMOD picks supernodal or simplicial itself and orders with AMD; on surface-mesh
-    Laplacians it is 2.5-3x faster than SuperLU (measured: horse 0.09 s against 0.24 s).
+    Laplacians it is 2x faster than SuperLU on the horse and 5x at 1M faces
+    (docs/field-and-endpoints.md).
     """
 
     def __init__(self, A: sp.spmatrix | None = None, lower: tuple | None = None):
