@@ -5,7 +5,9 @@ midpoint-subdividing the horse (388k, then decimated to 1M from the next subdivi
 size runs in a fresh process so that peak memory (ru_maxrss) is that run's alone, and the
 figure includes the process's imports.
 
-    .venv/bin/python benchmarks/bench_pipeline.py [--sizes homer,horse,horse4,horse1m] [--repeat 3]
+    .venv/bin/python benchmarks/bench_pipeline.py [--sizes homer,horse,horse4,horse1m] [--repeat 3] [--superlu]
+
+``--superlu`` runs as a plain ``pip install skelframe`` would, without the optional CHOLMOD.
 """
 from __future__ import annotations
 
@@ -64,7 +66,12 @@ def make_mesh(name: str) -> tuple[Path, int]:
     return out, int(np.argmin(np.linalg.norm(V - head_p, axis=1)))
 
 
-def child(path: str, head: int, template: str) -> None:
+def child(path: str, head: int, template: str, superlu: bool = False) -> None:
+    if superlu:
+        # what a plain `pip install skelframe` gets: solver "auto" without the cholmod extra
+        import skelframe_plugins.laplacian as lap
+
+        lap.cholmod_available = lambda: False
     t0 = time.perf_counter()
     from skelframe.meshio import load_mesh
     from skelframe.pipeline import Pipeline
@@ -78,6 +85,7 @@ def child(path: str, head: int, template: str) -> None:
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     print(json.dumps({"faces": mesh.n_faces, "vertices": mesh.n_vertices, "imports": t_imp,
                       "timings": res.timings, "peak_mb": rss, "joints": res.skeleton.n_joints,
+                      "solver": res.field.info.get("solver"),
                       "crit": res.graph.info["critical_points"]}))
 
 
@@ -86,10 +94,12 @@ def main() -> None:
     ap.add_argument("--sizes", default="homer,horse,horse4,horse1m")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--template", default="auto")
+    ap.add_argument("--superlu", action="store_true",
+                    help="run as without the optional cholmod extra (solver auto = SuperLU)")
     ap.add_argument("--child", nargs=2)
     a = ap.parse_args()
     if a.child:
-        return child(a.child[0], int(a.child[1]), a.template)
+        return child(a.child[0], int(a.child[1]), a.template, a.superlu)
     print(machine())
     stages = ["load", "repair", "endpoints", "field", "graph", "embedder", "template", "total"]
     print(f"{'mesh':<9}{'faces':>9} " + "".join(f"{s:>10}" for s in stages) + f"{'imports':>9}{'peak MB':>9}")
@@ -97,7 +107,8 @@ def main() -> None:
         path, head = make_mesh(name)
         best = None
         for _ in range(a.repeat):
-            out = subprocess.run([sys.executable, __file__, "--child", str(path), str(head), "--template", a.template],
+            out = subprocess.run([sys.executable, __file__, "--child", str(path), str(head), "--template", a.template]
+                                 + (["--superlu"] if a.superlu else []),
                                  capture_output=True, text=True, check=True)
             r = json.loads(out.stdout.strip().splitlines()[-1])
             if best is None or r["timings"]["total"] < best["timings"]["total"]:
@@ -105,7 +116,8 @@ def main() -> None:
         t = best["timings"]
         print(f"{name:<9}{best['faces']:>9} " + "".join(f"{t.get(s, 0.0):>10.3f}" for s in stages)
               + f"{best['imports']:>9.2f}{best['peak_mb']:>9.0f}")
-    print("seconds, best of", a.repeat, "runs; peak MB = max resident set of the whole process")
+    print("seconds, best of", a.repeat, "runs; peak MB = max resident set of the whole process; solver:",
+          best["solver"] if best else "-")
 
 
 if __name__ == "__main__":
