@@ -63,3 +63,14 @@ def test_a_remembered_solution_is_found_whatever_the_order(fox):
     assert got is not None and np.array_equal(got, u)
     assert recall_solution(fox, "intrinsic", "auto", [46, 148], [2.5, 0.0]) is None
     assert recall_solution(fox, "cotangent", "auto", [46, 148], [2.0, 0.0]) is None
+
+
+def test_asking_for_cholmod_without_cvxopt_fails_with_the_config(monkeypatch):
+    from skelframe.pipeline import Pipeline
+
+    monkeypatch.setattr(lap, "cholmod_available", lambda: False)
+    import skelframe_plugins.field_harmonic as fh
+
+    monkeypatch.setattr(fh, "cholmod_available", lambda: False)
+    with pytest.raises(ConfigError, match=r"pip install \"skelframe\[cholmod\]\""):
+        Pipeline({"field": {"name": "harmonic", "solver": "cholmod"}})
