@@ -400,6 +400,8 @@ def _outward_sides(v: np.ndarray, f: np.ndarray, cross: np.ndarray,
     if m == 0 or n >= 2**31:
         return None
     a, b, c = f[:, 0], f[:, 1], f[:, 2]
+    if ((a == b) | (b == c) | (a == c)).any():       # a face with a repeated vertex: no culling,
+        return None                                   # whatever the mesh has cached
     src = np.concatenate([a, b, c])
     dst = np.concatenate([b, c, a])
     edges = np.sort(src * n + dst)
@@ -950,6 +952,8 @@ def _draw_view(im, panel: _Panel, box, pixels, wh, joints, bones, colours, k: fl
     r = int(np.ceil(5 * k * ss)) + 2                              # dot or bone end, with margin
     lo = np.maximum((np.floor(p.min(axis=0)) - r) // ss * ss, 0).astype(int)
     hi = np.minimum((np.ceil(p.max(axis=0)) + r) // ss * ss + ss, wh).astype(int)
+    lo = np.minimum(lo, np.asarray(wh) - 1)        # joints off the tile (a tiny picture)
+    hi = np.maximum(hi, lo + 1)
     part = tile.crop((lo[0], lo[1], hi[0], hi[1]))
     _draw_bones(ImageDraw.Draw(part), p - lo, bones, colours, k, ss)
     im.paste(part.reduce(ss) if ss > 1 else part, (box[0] + lo[0] // ss, box[1] + lo[1] // ss))
@@ -975,9 +979,14 @@ def _preview_image(mesh: Mesh, skeleton: Skeleton, frames, size, show_names: boo
     # each view: its box (plus a margin for the dots, less than half the gap between
     # views) drawn ss times larger, then reduced (box filter) into the picture
     e = max(1.0, min(8.0 * k, sheet.gap / 2 - 1))
-    boxes = [(max(0, int(np.floor(p.left - e))), max(0, int(np.floor(p.top - e))),
-              min(w, int(np.ceil(p.left + p.width + e))), min(h, int(np.ceil(p.top + p.height + e))))
-             for p in sheet.panels]
+    boxes = []
+    for p in sheet.panels:
+        x0 = min(w - 1, max(0, int(np.floor(p.left - e))))
+        y0 = min(h - 1, max(0, int(np.floor(p.top - e))))
+        # a tiny picture's titles can push a panel past the bottom: keep a box of at least
+        # one pixel (what falls outside the picture is not drawn)
+        boxes.append((x0, y0, max(x0 + 1, min(w, int(np.ceil(p.left + p.width + e)))),
+                      max(y0 + 1, min(h, int(np.ceil(p.top + p.height + e))))))
     scratch = np.empty(max((b[2] - b[0]) * (b[3] - b[1]) for b in boxes) * ss * ss, dtype=np.int64)
     cross = _face_cross(v, f)
     length = np.sqrt(np.einsum("ij,ij->i", cross, cross))[:, None]

@@ -1,4 +1,4 @@
-"""skelframe.render and the png exporter: files written, right size, not blank, fast enough.
+"""skelframe.render and the png exporter: files written, right size, not blank, deterministic.
 
 The preview (``render_skeleton``, the ``png`` exporter) is drawn with Pillow and a numpy
 z-buffer; ``render_field`` and ``render_skeletons_compare`` with matplotlib.
@@ -86,6 +86,18 @@ def test_size_names_and_three_views(fox, tmp_path):
 def test_any_size_is_exact(fox, tmp_path, size):
     sk = read_skeleton(FOX_SKELETON)
     assert_picture(render_skeleton(fox, sk, tmp_path / "p.png", size=size, title="t"), size)
+
+
+@pytest.mark.parametrize("size, title, views", [
+    ((100, 100), "t", ("front",)), ((100, 100), "t", ("front", "side")),
+    ((150, 100), "title", ("front",)), ((200, 200), "x" * 300, ("front", "side")),
+    ((100, 100), None, ("front", "side", "top"))])
+def test_tiny_pictures_with_long_titles_still_come_out(tmp_path, size, title, views):
+    # titles can leave no room for the views: what fits is drawn, nothing raises
+    v, f = icosphere(2)
+    sk = Skeleton(np.array([[0.0, 0, 0], [0, 0.5, 0]]), [-1, 0], names=("a", "b"))
+    out = render_skeleton(Mesh(v, f), sk, tmp_path / "p.png", views=views, size=size, title=title)
+    assert_picture(out, size)
 
 
 def test_the_preview_is_the_same_bit_for_bit(fox, tmp_path):
@@ -415,3 +427,17 @@ def test_png_exporter_does_not_import_matplotlib(fox, tmp_path):
     sk = read_skeleton(FOX_SKELETON)
     here = render_skeleton(fox, sk, tmp_path / "here.png", title=f"{sk.n_joints} joints, template {sk.template}")
     assert out.read_bytes() == here.read_bytes()
+
+
+def test_culling_does_not_depend_on_what_the_mesh_has_cached(fox):
+    # a face with a repeated vertex: the fresh and the cached paths once disagreed on culling
+    from skelframe.render import _face_cross, _outward_sides
+
+    v = np.vstack([fox.vertices, fox.vertices[:1] + 1.0])
+    f = np.vstack([fox.faces, [[0, 0, len(v) - 1]]])
+    m = Mesh(v, f)
+    fresh = _outward_sides(v, f, _face_cross(v, f))
+    m.edge_counts, m.components                      # what a pipeline run leaves behind
+    cached = _outward_sides(v, f, _face_cross(v, f), m.__dict__)
+    assert (fresh is None) == (cached is None)
+    assert fresh is None or np.array_equal(fresh, cached)
