@@ -5,8 +5,9 @@ Method, and why:
 1. ``d`` = Dijkstra surface distance from the head (the paper's Dirichlet values, section 2.2):
    limbs, tail, ears stick out, so their tips are local maxima of ``d``.
 2. Topological persistence of those maxima, from the merge tree of the superlevel sets of
-   ``d`` (elder rule, union-find over a maximum spanning tree of the edge graph weighted by
-   ``min(rank u, rank v)``, which scipy builds in C). A maximum's persistence is the height of
+   ``d`` (elder rule: a union-find over a maximum spanning tree, which scipy builds in C, of
+   the small graph of steepest-ascent basins, one per maximum, see :func:`max_persistence`).
+   A maximum's persistence is the height of
    its bump above the saddle where it meets an older one: the length of the protrusion it
    tips. Keeping maxima whose persistence exceeds ``persistence * mesh.scale`` drops the
    bumps of a hoof or a paw and keeps the limbs; each dropped maximum is *clustered* into the

@@ -25,8 +25,9 @@ from skelframe.stages import FieldSolver
 from skelframe.uniq import unique_ints
 
 from .extrema import free_extrema, is_strict_max, is_strict_min, sos_order, sos_rank
-from .laplacian import (LAPLACIANS, SOLVERS, cholmod_available, laplacian, laplacian_source, recall_solution,
-                        resolve_solver, solve_dirichlet)
+from . import laplacian as _laplacian
+from .laplacian import (LAPLACIANS, SOLVERS, laplacian, laplacian_source, recall_solution, resolve_solver,
+                        solve_dirichlet)
 
 __all__ = ["HarmonicField", "harmonic_field", "remove_free_extrema", "check_reachable"]
 
@@ -501,7 +502,7 @@ class HarmonicField(FieldSolver):
     def validate(self):
         self._check(self.laplacian in LAPLACIANS, "laplacian", "one of " + ", ".join(LAPLACIANS))
         self._check(self.solver in SOLVERS, "solver", "one of " + ", ".join(SOLVERS))
-        if self.solver == "cholmod" and not cholmod_available():
+        if self.solver == "cholmod" and not _laplacian.cholmod_available():
             # checked with the config, before any work, rather than at the solve
             raise ConfigError("field.solver = \"cholmod\" needs the package cvxopt: "
                               "pip install \"skelframe[cholmod]\" (or use solver = \"auto\")")

@@ -107,6 +107,8 @@ def _intrinsic_with_source(vertices, faces, mollify_factor: float = 1e-5):
 
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
+    if f.size == 0:   # robust-laplacian would fail with a C++ assertion
+        raise ValueError(f"intrinsic Laplacian: the mesh has no faces (faces {f.shape})")
     try:
         L = intrinsic_delaunay_laplacian(v, f, mollify_factor=mollify_factor)
     except FlipLimitError:

@@ -55,7 +55,8 @@ def count_distinct(labels: np.ndarray, n_labels: int) -> int:
 
 
 def edge_keys(faces: np.ndarray, n: int) -> np.ndarray:
-    """One int64 key ``lo * n + hi`` per face side (``lo < hi`` its two vertex ids).
+    """One int64 key ``lo * n + hi`` per face side (``lo <= hi`` its two vertex ids; equal
+    for a face with a repeated vertex).
 
     Parameters
     ----------

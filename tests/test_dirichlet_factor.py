@@ -69,8 +69,10 @@ def test_asking_for_cholmod_without_cvxopt_fails_with_the_config(monkeypatch):
     from skelframe.pipeline import Pipeline
 
     monkeypatch.setattr(lap, "cholmod_available", lambda: False)
-    import skelframe_plugins.field_harmonic as fh
-
-    monkeypatch.setattr(fh, "cholmod_available", lambda: False)
     with pytest.raises(ConfigError, match=r"pip install \"skelframe\[cholmod\]\""):
         Pipeline({"field": {"name": "harmonic", "solver": "cholmod"}})
+
+
+def test_a_mesh_without_faces_is_a_clear_error():
+    with pytest.raises(ValueError, match="no faces"):
+        lap.intrinsic_laplacian(np.zeros((3, 3)), np.zeros((0, 3), dtype=np.int64))

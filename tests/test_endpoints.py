@@ -90,11 +90,12 @@ def _persistence_by_sweep(adjacency, values):
             continue
         oldest = max(roots, key=lambda r: rank[top[r]])
         for r in roots - {oldest}:
-            out[top[r]] = (values[top[r]] - values[v], v)  # the younger ones die here
+            # the younger ones die here, into the oldest of all that meet
+            out[top[r]] = (values[top[r]] - values[v], v, top[oldest])
             comp[r] = oldest
         comp[v] = oldest
     for r in {find(v) for v in comp}:
-        out[top[r]] = (np.inf, -1)
+        out[top[r]] = (np.inf, -1, -1)
     return out
 
 
@@ -107,8 +108,8 @@ def test_max_persistence_matches_a_vertex_sweep(seed):
     want = _persistence_by_sweep(mesh.adjacency, val)
     maxs, pers, elder, saddle = max_persistence(mesh.adjacency, val)
     assert sorted(maxs.tolist()) == sorted(want)
-    for m, p, s in zip(maxs.tolist(), pers.tolist(), saddle.tolist()):
-        assert (p, s) == want[m]
+    for m, p, s, e in zip(maxs.tolist(), pers.tolist(), saddle.tolist(), elder.tolist()):
+        assert (p, s, e) == want[m]
     assert np.all(np.diff(pers) <= 0)
 
 
