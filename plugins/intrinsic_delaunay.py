@@ -73,6 +73,9 @@ __all__ = ["DELAUNAY_EPS", "FlipLimitError", "intrinsic_delaunay_laplacian"]
 #: geometry-central's ``flipToDelaunay``, so that nearly co-circular quads (weights within
 #: rounding of zero) are left alone exactly as the reference leaves them.
 DELAUNAY_EPS = 1e-6
+#: bits of an int64 key that packed sorts may use; above that (meshes of ~0.75M vertices and
+#: more) an argsort takes over. A module constant so tests can force the fallback.
+_PACK_BITS = 62
 
 
 class FlipLimitError(RuntimeError):
@@ -210,7 +213,7 @@ def _pair_halfedges(FT: np.ndarray, n: int):
     # one sort of (key, direction, halfedge) packed in an int64 when it fits: several
     # times faster than an argsort, and it orders each edge's pair forward-first
     shift = int(H).bit_length()
-    if n * n < (1 << (62 - shift)):
+    if shift < _PACK_BITS and n * n < (1 << (_PACK_BITS - shift)):
         key <<= 1
         key |= backward
         key <<= shift
@@ -577,7 +580,7 @@ def _final_edges(n, org, hcot, state, w, p1, p2, pkey, scale):
         return key, w
     E = len(key)
     shift = int(E).bit_length()
-    if n * n < (1 << (62 - shift)):
+    if shift < _PACK_BITS and n * n < (1 << (_PACK_BITS - shift)):
         # few edges changed: nearly sorted, so gathering through the order is cheap
         key = key << shift
         key |= np.arange(E, dtype=np.int64)

@@ -194,3 +194,15 @@ def test_a_vertex_of_no_face_gets_a_unit_diagonal_like_the_reference():
     row = L[10].toarray().ravel()
     assert row[10] == 1.0 and np.count_nonzero(row) == 1
     assert _rel_diff(L, _reference(V, F)) < 1e-9
+
+
+@pytest.mark.parametrize("closed", [True, False])
+def test_the_argsort_fallback_for_big_meshes_gives_the_same_matrix(monkeypatch, closed):
+    # meshes of ~0.75M vertices and more do not fit the packed sort keys; force that path
+    import skelframe_plugins.intrinsic_delaunay as idl
+
+    V, F = _grid(30, 12, 3, jitter=0.4, torus=closed) if closed else _grid(24, 16, 1, stretch=0.15)
+    packed = intrinsic_delaunay_laplacian(V, F)
+    monkeypatch.setattr(idl, "_PACK_BITS", 16)
+    fallback = intrinsic_delaunay_laplacian(V, F)
+    assert (packed != fallback).nnz == 0
