@@ -83,6 +83,8 @@ def check_mesh(mesh: Mesh, where: str = "mesh") -> None:
         raise MeshError(f"{where}: {bad} vertices have NaN or infinite coordinates")
     if mesh.faces.min() < 0 or mesh.faces.max() >= mesh.n_vertices:
         raise MeshError(f"{where}: face indices out of range [0, {mesh.n_vertices - 1}]")
+    if not mesh.scale > 0:
+        raise MeshError(f"{where}: every vertex is at the same point; the surface has no extent")
 
 
 # -- readers ------------------------------------------------------------------------------

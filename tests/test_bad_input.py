@@ -50,6 +50,8 @@ def _mesh_file(tmp: Path, kind: str) -> str:
         p.write_bytes(b"")
     elif kind == "no-faces":
         p.write_bytes(_ply(TET_V, []))
+    elif kind == "one-point":
+        p.write_bytes(_ply(np.zeros_like(TET_V), TET_F))
     elif kind == "nan":
         v = TET_V.copy()
         v[1, 2] = np.nan
@@ -98,7 +100,7 @@ MESH_CASES = [
     ("not-a-mesh", "not a PLY file"), ("random-bytes-stl", "no vertices"), ("empty", "empty file"),
     ("no-faces", "no triangles"), ("nan", "NaN"), ("inf", "infinite"),
     ("index-out-of-range", "out of range"), ("truncated", "PLY"), ("huge-count", "truncated"),
-    ("obj-quad-garbage", "malformed face"),
+    ("obj-quad-garbage", "malformed face"), ("one-point", "same point"),
 ]
 
 
