@@ -12,8 +12,9 @@ Method, and why:
    tips. Keeping maxima whose persistence exceeds ``persistence * mesh.scale`` drops the
    bumps of a hoof or a paw and keeps the limbs; each dropped maximum is *clustered* into the
    elder maximum it merges with (the tip of the same limb), recorded in ``info``.
-3. Verification against the field that will be solved with them: the ``harmonic`` field with
-   its default parameters is solved with the candidates, and a candidate that is not a
+3. Verification against the field that will be solved with them: the pipeline's ``harmonic``
+   field stage (its Laplacian and solver; the defaults when the pipeline's field is another,
+   see :meth:`for_field`) is solved with the candidates, and a candidate that is not a
    strict local maximum of it (two tips on one limb, or a tip whose distance is lower than
    the field around it) is dropped, lowest persistence first, and the field solved again,
    until every endpoint is one. So every returned endpoint is a leaf of the contour graph by
@@ -21,6 +22,8 @@ Method, and why:
    mesh, so the field stage that follows reuses it.
 """
 from __future__ import annotations
+
+import copy
 
 import numpy as np
 import scipy.sparse as sp
@@ -206,8 +209,20 @@ class AutoEndpoints(EndpointDetector):
                     "a number in [0, 1) (fraction of the mesh's largest bounding-box side)")
         self._check(isinstance(self.verify, bool), "verify", "true or false")
 
+    #: the harmonic field stage the candidates are checked against (None: its defaults)
+    _field = None
+
+    def for_field(self, field):
+        """Check against ``field`` itself when it is the harmonic field (its Laplacian and
+        solver), so the field stage finds the solution already made and does not solve again."""
+        if getattr(field, "name", None) != "harmonic":
+            return self
+        other = copy.copy(self)
+        other._field = field
+        return other
+
     def _verify(self, mesh, head, d, kept, kp, rejected):
-        return _verify_candidates(mesh, head, d, kept, kp, rejected)
+        return _verify_candidates(mesh, head, d, kept, kp, rejected, self._field)
 
     def run(self, mesh, head):
         self.validate()
@@ -244,7 +259,7 @@ class AutoEndpoints(EndpointDetector):
         return Endpoints(head, kept, d[kept], method=self.name, info=info)
 
 
-def _verify_candidates(mesh, head, d, kept, kp, rejected):
+def _verify_candidates(mesh, head, d, kept, kp, rejected, field=None):
     """Drop candidates until each is a strict maximum of the harmonic field solved with them.
 
     The Laplacian is factored once for all candidates; dropping one frees its vertex through
@@ -254,7 +269,7 @@ def _verify_candidates(mesh, head, d, kept, kp, rejected):
     from .field_harmonic import HarmonicField, check_reachable, remove_free_extrema
     from .laplacian import DirichletFactor, laplacian, remember_solution
 
-    field = HarmonicField()
+    field = field if field is not None else HarmonicField()
     check_reachable(mesh.adjacency, np.concatenate([[head], kept]).astype(np.int64), mesh.components)
     L = laplacian(mesh, field.laplacian)
     fixed = np.concatenate([[head], kept]).astype(np.int64)

@@ -163,7 +163,8 @@ class Pipeline:
         if work is not mesh and getattr(ep_stage, "vertices", None):
             ep_stage = type(ep_stage)(**{**ep_stage.get_params(),
                                           "vertices": [_nearest_vertex(work, mesh.vertices[int(v)]) for v in ep_stage.vertices]})
-        endpoints = timed("endpoints", f"endpoints {ep_stage.name}", lambda: ep_stage.run(work, whead))
+        run_ep = getattr(ep_stage, "for_field", lambda _f: ep_stage)(self._stages["field"])
+        endpoints = timed("endpoints", f"endpoints {ep_stage.name}", lambda: run_ep.run(work, whead))
         ran["endpoints"] = {"name": ep_stage.name, **self._stages["endpoints"].get_params()}
 
         fs = self._stages["field"]

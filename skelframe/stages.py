@@ -84,6 +84,15 @@ class EndpointDetector(Stage):
     def run(self, mesh, head):  # pragma: no cover - interface
         raise NotImplementedError
 
+    def for_field(self, field: "FieldSolver") -> "EndpointDetector":
+        """The detector to run before ``field``; by default ``self``.
+
+        A detector that checks its endpoints against the field they will be solved with
+        (``auto``) returns a copy that uses that field stage's own parameters. The pipeline
+        calls this with its configured field stage.
+        """
+        return self
+
 
 class FieldSolver(Stage):
     """Computes a scalar field. ``run(mesh, endpoints) -> ScalarField``."""

@@ -140,3 +140,15 @@ def test_auto_endpoints_are_leaves_of_the_harmonic_field(load_shared, name):
 def test_auto_bad_params(bad):
     with pytest.raises(ConfigError):
         AutoEndpoints(**bad).validate()
+
+
+@pytest.mark.parametrize("field", [{"solver": "superlu-mmd"}, {"laplacian": "cotangent"}])
+def test_auto_endpoints_are_checked_with_the_configured_field(fox, field):
+    # the check solves with the field stage's own parameters, so the field stage reuses it
+    from skelframe.pipeline import Pipeline
+
+    res = Pipeline({"field": {"name": "harmonic", **field}, "template": {"name": "none"}}).run(fox, 148)
+    info = res.field.info
+    assert info["solve_reused"] is True
+    assert all(info[k] == v for k, v in field.items())
+    assert is_strict_max(fox.adjacency, res.field.values, res.endpoints.vertices).all()
