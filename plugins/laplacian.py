@@ -390,6 +390,7 @@ class DirichletFactor:
         elif solver in FACTORING and len(self.free):
             self._lu = factorize(self.L[self.free][:, self.free], solver)
         self._phi: dict = {}
+        self._last: tuple | None = None     # (values, solution) of the last solve_freed
 
     def solve(self, values: np.ndarray) -> np.ndarray:
         """(n,) solution with ``u[fixed] = values``."""
@@ -414,9 +415,15 @@ class DirichletFactor:
 
     def solve_freed(self, values: np.ndarray, freed: list[int]) -> np.ndarray:
         """Solution with the constrained vertices ``fixed[freed]`` made free (indices into fixed)."""
-        u0 = self.solve(values)
+        values = np.asarray(values, dtype=np.float64)
+        # the auto detector frees candidates one by one with the same values: solve u0 once
+        if self._last is not None and np.array_equal(self._last[0], values):
+            u0 = self._last[1]
+        else:
+            u0 = self.solve(values)
+            self._last = (values.copy(), u0)
         if not freed:
-            return u0
+            return u0.copy()          # callers may change it; the cached one must stay as solved
         if self._lu is None:
             keep = np.setdiff1d(np.arange(len(self.fixed)), freed)
             return solve_dirichlet(self.L, self.fixed[keep], np.asarray(values)[keep], self.solver)

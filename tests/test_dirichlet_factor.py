@@ -26,6 +26,19 @@ def test_freeing_constraints_equals_solving_without_them(fox, solver):
         np.testing.assert_allclose(via, direct, rtol=0, atol=1e-8 * values.max())
 
 
+def test_freeing_reuses_the_base_solution_only_for_the_same_values(fox):
+    L = laplacian(fox, "intrinsic")
+    fixed = np.array([148, 46, 86, 131])
+    a = np.array([0.0, 95.0, 101.0, 120.0])
+    b = np.array([0.0, 90.0, 110.0, 125.0])
+    fac = DirichletFactor(L, fixed, "superlu-mmd")
+    first = fac.solve_freed(a, [])
+    first[:] = -1.0                           # a caller changing its copy leaves the cache alone
+    for values, freed in ((a, []), (a, [2]), (b, [2]), (b, []), (a, [1, 3])):
+        fresh = DirichletFactor(L, fixed, "superlu-mmd").solve_freed(values, freed)
+        np.testing.assert_array_equal(fac.solve_freed(values, freed), fresh)
+
+
 @pytest.mark.parametrize("solver", FACTORING)
 def test_a_factor_solves_several_right_hand_sides(fox, solver):
     L = laplacian(fox, "intrinsic")
