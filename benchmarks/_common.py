@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import platform
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,3 +33,29 @@ def mesh_arg(arg: str) -> tuple[Path, int | None, str]:
     if arg == "fox" and not path.exists():
         path = ROOT / "examples" / "fox" / "fox.ply"
     return path, HEADS.get(arg), arg
+
+
+def host_speed() -> str:
+    """Seconds of two fixed workloads, to compare figures measured on different days.
+
+    The project's machine is a shared virtual machine whose speed drifts (the same commit
+    ran the 1M-face benchmark in 3.7 s one day and 4.5-6 s on another): a figure means little
+    without how fast the host was at the time. ``sort`` is numpy sorting 2M doubles three
+    times (memory and SIMD bound, like most of the pipeline), ``loop`` a 2M-step Python loop
+    (the interpreter). Best of three each; lower is a faster host.
+    """
+    import numpy as np
+
+    a = np.random.default_rng(0).random(2_000_000)
+    sort = loop = float("inf")
+    for _ in range(3):
+        t = time.perf_counter()
+        for _ in range(3):
+            np.sort(a)
+        sort = min(sort, time.perf_counter() - t)
+        t = time.perf_counter()
+        s = 0
+        for i in range(2_000_000):
+            s += i
+        loop = min(loop, time.perf_counter() - t)
+    return f"host speed: sort {sort:.3f} s, loop {loop:.3f} s (lower is faster)"

@@ -22,25 +22,16 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("SKELFRAME_SHARED_DATA", ROOT.parent / "shared" / "data"))
-HEADS = {"homer": 3026, "horse": 11141, "fox": 148, "spot": 1487}
+from _common import HEADS, SHARED, cpu_name, host_speed
+
 CACHE = Path(tempfile.gettempdir()) / "skelframe-bench"
 
 
 def machine() -> str:
-    cpu = platform.processor() or ""
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
     import numpy
     import scipy
-    return (f"{platform.node()} | {cpu} | {os.cpu_count()} cores | Python {platform.python_version()} | "
-            f"numpy {numpy.__version__} | scipy {scipy.__version__}")
+    return (f"{platform.node()} | {cpu_name()} | {os.cpu_count()} cores | Python {platform.python_version()} | "
+            f"numpy {numpy.__version__} | scipy {scipy.__version__} | {host_speed()}")
 
 
 def make_mesh(name: str) -> tuple[Path, int]:

@@ -22,7 +22,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _common import cpu_name, mesh_arg
+from _common import cpu_name, host_speed, mesh_arg
 
 SKELFRAME = Path(sys.executable).with_name("skelframe")
 
@@ -56,6 +56,7 @@ def main(argv=None) -> int:
 
     print(f"# {platform.node()}; {cpu_name()}; {os.cpu_count()} cores; Python {platform.python_version()}; "
           f"solver auto = {resolve_solver('auto')}; exports: {args.export or 'default'}")
+    print(f"# {host_speed()}")
     print(f"# best of {args.repeat} fresh processes")
     print("| mesh | faces | process (s) | timings.total (s) | peak MB |")
     print("|---|---|---|---|---|")

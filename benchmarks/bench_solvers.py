@@ -22,7 +22,7 @@ import time
 import numpy as np
 import scipy
 
-from _common import SHARED, cpu_name, mesh_arg
+from _common import SHARED, cpu_name, host_speed, mesh_arg
 
 
 def best_of(fn, repeat: int) -> tuple[float, np.ndarray]:
@@ -57,6 +57,7 @@ def main(argv=None) -> int:
         chol = "cholespy not installed"
     print(f"# {platform.platform()}; {cpu_name()}; {os.cpu_count()} cores; Python "
           f"{platform.python_version()}; numpy {np.__version__}; scipy {scipy.__version__}; {chol}")
+    print(f"# {host_speed()}")
     print(f"# best of {args.repeat}; seconds for factorisation + solve")
     print("| mesh | vertices | constraints | laplacian (s) | " + " | ".join(solvers) + " | max diff |")
     print("|---|---|---|---|" + "---|" * len(solvers) + "---|")
