@@ -507,6 +507,11 @@ class HarmonicField(FieldSolver):
             raise ConfigError("field.solver = \"cholmod\" needs the package cvxopt: "
                               "pip install \"skelframe[cholmod]\" (or use solver = \"auto\")")
 
+    def prepare(self, mesh):
+        """Build the Laplacian of big meshes in a background thread (:func:`laplacian.prefetch`)."""
+        if self.laplacian in LAPLACIANS:
+            _laplacian.prefetch(mesh, self.laplacian)
+
     def run(self, mesh, endpoints):
         self.validate()
         fixed = endpoints.all_vertices

@@ -144,6 +144,12 @@ class Pipeline:
 
         # repair
         repair = self._stages["repair"]
+        fs = self._stages["field"]
+        if repair in ("auto", "none"):
+            # most meshes need no repair: let the field stage start on this one now, in the
+            # background, while the mesh report and the endpoints run (a repaired mesh is a
+            # new object, so a start made here for nothing changes no result)
+            fs.prepare(mesh)
         if repair == "auto":
             repair = self._auto_repair(mesh)
         if repair == "none":
@@ -154,6 +160,8 @@ class Pipeline:
             work, report = timed("repair", f"repair {repair.name}", lambda: repair.run(mesh))
             ran["repair"] = {"name": repair.name, **repair.get_params()}
         info["repair"] = report
+        if work is not mesh:
+            fs.prepare(work)
         whead = int(head) if work is mesh else _nearest_vertex(work, mesh.vertices[int(head)])
 
         ep_stage = self._stages["endpoints"]
@@ -167,7 +175,6 @@ class Pipeline:
         endpoints = timed("endpoints", f"endpoints {ep_stage.name}", lambda: run_ep.run(work, whead))
         ran["endpoints"] = {"name": ep_stage.name, **self._stages["endpoints"].get_params()}
 
-        fs = self._stages["field"]
         fld = timed("field", f"field {fs.name}", lambda: fs.run(work, endpoints))
         ran["field"] = {"name": fs.name, **fs.get_params()}
 

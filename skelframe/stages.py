@@ -102,6 +102,14 @@ class FieldSolver(Stage):
     def run(self, mesh, endpoints):  # pragma: no cover - interface
         raise NotImplementedError
 
+    def prepare(self, mesh) -> None:
+        """Start work that depends on ``mesh`` alone, in the background; by default nothing.
+
+        The pipeline calls this before the endpoints are detected, so that a solver can
+        overlap its set-up (``harmonic`` builds its Laplacian in a thread) with the
+        detector's work. It must return at once and must not change any result.
+        """
+
 
 class GraphBuilder(Stage):
     """Builds and filters the contour graph. ``run(mesh, field, endpoints) -> ContourGraph``."""

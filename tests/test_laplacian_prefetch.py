@@ -1,0 +1,60 @@
+"""The Laplacian built in a background thread (laplacian.prefetch) changes no result."""
+import numpy as np
+import pytest
+
+from skelframe.artifacts import Mesh
+from skelframe.pipeline import Pipeline
+from skelframe_plugins import laplacian as lap
+
+
+@pytest.fixture
+def always_prefetch(monkeypatch):
+    monkeypatch.setattr(lap, "PREFETCH_FACES", 0)
+
+
+def _same_matrix(A, B):
+    A, B = A.tocsr(), B.tocsr()
+    A.sort_indices(), B.sort_indices()
+    return (np.array_equal(A.indptr, B.indptr) and np.array_equal(A.indices, B.indices)
+            and np.array_equal(A.data, B.data))
+
+
+@pytest.mark.parametrize("kind", ["intrinsic", "cotangent"])
+def test_a_prefetched_laplacian_is_the_same_matrix(fox, always_prefetch, kind):
+    plain = lap.laplacian(Mesh(fox.vertices, fox.faces), kind)
+    mesh = Mesh(fox.vertices, fox.faces)
+    lap.prefetch(mesh, kind)
+    assert kind in lap._PENDING[mesh]            # really started in the background
+    L = lap.laplacian(mesh, kind)
+    assert _same_matrix(L, plain)
+    assert lap.laplacian_source(mesh, kind) == ("skelframe" if kind == "intrinsic" else "cotangent")
+    assert kind not in lap._PENDING.get(mesh, {})
+
+
+def test_small_meshes_are_not_prefetched(fox):
+    mesh = Mesh(fox.vertices, fox.faces)
+    assert mesh.n_faces < lap.PREFETCH_FACES
+    lap.prefetch(mesh, "intrinsic")
+    assert mesh not in lap._PENDING
+
+
+def test_a_mesh_the_thread_cannot_take_falls_back_in_the_callers_thread(always_prefetch):
+    # an edge with three faces: the numpy construction declines, robust-laplacian builds it
+    V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1.0]])
+    F = np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4]])
+    mesh = Mesh(V, F)
+    lap.prefetch(mesh, "intrinsic")
+    L = lap.laplacian(mesh, "intrinsic")
+    assert lap.laplacian_source(mesh, "intrinsic") == "robust-laplacian"
+    assert L.shape == (5, 5)
+
+
+def test_the_pipeline_gives_the_same_skeleton_with_and_without_it(fox, monkeypatch):
+    config = {"template": {"name": "none"}, "export": {"formats": ["json"]}}
+    runs = []
+    for threshold in (10**12, 0):
+        monkeypatch.setattr(lap, "PREFETCH_FACES", threshold)
+        res = Pipeline(config).run(Mesh(fox.vertices, fox.faces), 148)
+        runs.append((res.skeleton.joints.copy(), res.field.values.copy()))
+    assert np.array_equal(runs[0][0], runs[1][0])
+    assert np.array_equal(runs[0][1], runs[1][1])
