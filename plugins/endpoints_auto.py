@@ -267,14 +267,15 @@ def _verify_candidates(mesh, head, d, kept, kp, rejected, field=None):
     remembered so the ``harmonic`` field stage that follows does not solve it again.
     """
     from .field_harmonic import HarmonicField, check_reachable, remove_free_extrema
-    from .laplacian import DirichletFactor, laplacian, remember_solution
+    from .laplacian import FACTORING, DirichletFactor, laplacian, laplacian_order, remember_solution, resolve_solver
 
     field = field if field is not None else HarmonicField()
     check_reachable(mesh.adjacency, np.concatenate([[head], kept]).astype(np.int64), mesh.components)
     L = laplacian(mesh, field.laplacian)
     fixed = np.concatenate([[head], kept]).astype(np.int64)
     vals = np.concatenate([[0.0], d[kept]])
-    fac = DirichletFactor(L, fixed, field.solver)
+    order = laplacian_order(mesh, field.laplacian, field.ordering) if resolve_solver(field.solver) in FACTORING else None
+    fac = DirichletFactor(L, fixed, field.solver, order)
     freed: list[int] = []
     while True:
         raw = fac.solve_freed(vals, freed)
@@ -294,7 +295,7 @@ def _verify_candidates(mesh, head, d, kept, kp, rejected, field=None):
             raise StageError("auto endpoints: no candidate is a maximum of the harmonic field")
     keep = alive - 1
     remember_solution(mesh, field.laplacian, field.solver, fixed[np.concatenate([[0], alive])],
-                      vals[np.concatenate([[0], alive])], raw)
+                      vals[np.concatenate([[0], alive])], raw, field.ordering)
     return kept[keep], kp[keep]
 
 

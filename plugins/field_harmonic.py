@@ -26,8 +26,8 @@ from skelframe.uniq import unique_ints
 
 from .extrema import free_extrema, is_strict_max, is_strict_min, sos_order, sos_rank
 from . import laplacian as _laplacian
-from .laplacian import (LAPLACIANS, SOLVERS, laplacian, laplacian_source, recall_solution, resolve_solver,
-                        solve_dirichlet)
+from .laplacian import (FACTORING, LAPLACIANS, ORDERINGS, SOLVERS, laplacian, laplacian_order, laplacian_source,
+                        recall_solution, resolve_solver, solve_dirichlet)
 
 __all__ = ["HarmonicField", "harmonic_field", "remove_free_extrema", "check_reachable"]
 
@@ -441,7 +441,7 @@ def remove_free_extrema(adjacency: sp.spmatrix, values: np.ndarray, constrained:
 
 
 def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: str = "intrinsic",
-                   solver: str = "auto", repair: bool = True):
+                   solver: str = "auto", repair: bool = True, ordering: str = "auto"):
     """Solve system (1) on ``mesh`` and repair the free extrema.
 
     Parameters
@@ -455,6 +455,8 @@ def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: 
     solver : see :data:`skelframe_plugins.laplacian.SOLVERS`
     repair : bool
         Run :func:`remove_free_extrema` (turn off only to study the raw solve).
+    ordering : see :data:`skelframe_plugins.laplacian.ORDERINGS`
+        Elimination order of the factoring solvers (:func:`laplacian_order`).
 
     Returns
     -------
@@ -468,13 +470,15 @@ def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: 
     t0 = time.perf_counter()
     L = laplacian(mesh, laplacian_kind)
     t1 = time.perf_counter()
-    f = recall_solution(mesh, laplacian_kind, solver, fixed, values)
+    f = recall_solution(mesh, laplacian_kind, solver, fixed, values, ordering)
     reused = f is not None
+    concrete = resolve_solver(solver)
+    order = laplacian_order(mesh, laplacian_kind, ordering) if concrete in FACTORING else None
     if f is None:
-        f = solve_dirichlet(L, fixed, values, solver=solver)
+        f = solve_dirichlet(L, fixed, values, solver=solver, order=order)
     t2 = time.perf_counter()
     info = {"laplacian": laplacian_kind, "laplacian_source": laplacian_source(mesh, laplacian_kind),
-            "solver": resolve_solver(solver),
+            "solver": concrete, "ordering": _ordering_used(concrete, order),
             "seconds_laplacian": round(t1 - t0, 6), "seconds_solve": round(t2 - t1, 6),
             "solve_reused": reused}
     if repair:
@@ -488,6 +492,13 @@ def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: 
     return f, info
 
 
+def _ordering_used(solver: str, order) -> str:
+    """What ordered the factor: ``nested-dissection``, or the solver's own method."""
+    if order is not None:
+        return "nested-dissection"
+    return {"cholmod": "amd", "superlu-mmd": "mmd", "superlu-colamd": "colamd"}.get(solver, "solver")
+
+
 # -- the stage ------------------------------------------------------------------------------
 
 class HarmonicField(FieldSolver):
@@ -495,13 +506,15 @@ class HarmonicField(FieldSolver):
 
     name = "harmonic"
 
-    def __init__(self, laplacian: str = "intrinsic", solver: str = "auto"):
+    def __init__(self, laplacian: str = "intrinsic", solver: str = "auto", ordering: str = "auto"):
         self.laplacian = laplacian
         self.solver = solver
+        self.ordering = ordering
 
     def validate(self):
         self._check(self.laplacian in LAPLACIANS, "laplacian", "one of " + ", ".join(LAPLACIANS))
         self._check(self.solver in SOLVERS, "solver", "one of " + ", ".join(SOLVERS))
+        self._check(self.ordering in ORDERINGS, "ordering", "one of " + ", ".join(ORDERINGS))
         if self.solver == "cholmod" and not _laplacian.cholmod_available():
             # checked with the config, before any work, rather than at the solve
             raise ConfigError("field.solver = \"cholmod\" needs the package cvxopt: "
@@ -509,8 +522,8 @@ class HarmonicField(FieldSolver):
 
     def prepare(self, mesh):
         """Build the Laplacian of big meshes in a background thread (:func:`laplacian.prefetch`)."""
-        if self.laplacian in LAPLACIANS:
-            _laplacian.prefetch(mesh, self.laplacian)
+        if self.laplacian in LAPLACIANS and self.ordering in ORDERINGS:
+            _laplacian.prefetch(mesh, self.laplacian, self.ordering)
 
     def run(self, mesh, endpoints):
         self.validate()
@@ -526,7 +539,7 @@ class HarmonicField(FieldSolver):
             raise StageError("harmonic: the head and the endpoints must be distinct vertices")
         if not np.all(np.isfinite(vals)):
             raise StageError("harmonic: endpoint values must be finite")
-        f, info = harmonic_field(mesh, fixed, vals, self.laplacian, self.solver)
+        f, info = harmonic_field(mesh, fixed, vals, self.laplacian, self.solver, ordering=self.ordering)
         A = mesh.adjacency
         # the leaves of the skeleton are the constrained vertices only if each is an extremum
         # of the expected kind; say which are not (the detector's problem, not the solver's)

@@ -26,7 +26,8 @@ from skelframe.errors import ConfigError, StageError
 
 __all__ = ["LAPLACIANS", "SOLVERS", "laplacian", "laplacian_source", "cotangent_laplacian",
            "intrinsic_laplacian", "solve_dirichlet", "cholespy_available", "cholmod_available", "resolve_solver",
-           "factorize", "free_block_lower", "DirichletFactor", "remember_solution", "recall_solution"]
+           "factorize", "free_block_lower", "DirichletFactor", "remember_solution", "recall_solution",
+           "laplacian_order", "prefetch", "ORDERINGS"]
 
 LAPLACIANS = ("intrinsic", "cotangent")
 #: ``auto`` is CHOLMOD's supernodal Cholesky when the optional package cvxopt is installed
@@ -36,11 +37,18 @@ LAPLACIANS = ("intrinsic", "cotangent")
 SOLVERS = ("auto", "cholmod", "superlu-mmd", "superlu-colamd", "spsolve", "cholespy")
 #: the solvers that factor once and solve many times
 FACTORING = ("cholmod", "superlu-mmd", "superlu-colamd")
+#: elimination orders of the factoring solvers: ``nested-dissection`` is skelframe's
+#: (``ordering.py``), ``solver`` the solver's own (CHOLMOD's AMD, SuperLU's MMD or COLAMD),
+#: ``auto`` the first from :data:`ORDER_FACES` faces up and the second below
+ORDERINGS = ("auto", "solver", "nested-dissection")
 
 _CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 #: meshes with at least this many faces get their Laplacian built in a background thread by
 #: :func:`prefetch` (below it, the thread costs more than the overlap saves)
 PREFETCH_FACES = 50_000
+#: ordering ``auto`` is nested dissection for meshes with at least this many faces; smaller
+#: ones keep the solver's own, which gives less fill there and costs little
+ORDER_FACES = 50_000
 _PENDING: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()   # mesh -> {kind: (thread, box)}
 _LOCK = threading.Lock()
 
@@ -148,7 +156,7 @@ def laplacian_source(mesh, kind: str = "intrinsic") -> str:
     return _cached(mesh, kind)[1]
 
 
-def prefetch(mesh, kind: str = "intrinsic") -> None:
+def prefetch(mesh, kind: str = "intrinsic", ordering: str = "auto") -> None:
     """Start building ``laplacian(mesh, kind)`` in a background thread; return at once.
 
     The pipeline calls this (through :meth:`FieldSolver.prepare`) before its other mesh-only
@@ -165,9 +173,13 @@ def prefetch(mesh, kind: str = "intrinsic") -> None:
     mesh : skelframe.artifacts.Mesh
         Meshes with fewer than :data:`PREFETCH_FACES` faces are left alone.
     kind : {"intrinsic", "cotangent"}
+    ordering : one of :data:`ORDERINGS`
+        When it asks for nested dissection (:func:`laplacian_order`), the thread computes
+        that order too.
     """
-    if kind not in LAPLACIANS or mesh.n_faces < PREFETCH_FACES:
+    if kind not in LAPLACIANS or ordering not in ORDERINGS or mesh.n_faces < PREFETCH_FACES:
         return
+    with_order = _uses_nd(mesh, ordering)
     with _LOCK:
         if kind in _CACHE.get(mesh, {}) or kind in _PENDING.get(mesh, {}):
             return
@@ -185,12 +197,48 @@ def prefetch(mesh, kind: str = "intrinsic") -> None:
                         box["value"] = (L, "skelframe")
                 else:
                     box["value"] = (cotangent_laplacian(vertices, faces), "cotangent")
+                if "value" in box and with_order:
+                    box["order"] = _nd_order(vertices, box["value"][0])
             except Exception:       # noqa: BLE001 - the caller's thread builds it again and reports
                 box.clear()
 
         thread = threading.Thread(target=build, name=f"skelframe-laplacian-{kind}", daemon=True)
         _PENDING.setdefault(mesh, {})[kind] = (thread, box)
         thread.start()
+
+
+def _uses_nd(mesh, ordering: str) -> bool:
+    if ordering not in ORDERINGS:
+        raise ConfigError(f"ordering must be one of {', '.join(ORDERINGS)}, got {ordering!r}")
+    return ordering == "nested-dissection" or (ordering == "auto" and mesh.n_faces >= ORDER_FACES)
+
+
+def laplacian_order(mesh, kind: str = "intrinsic", ordering: str = "auto") -> np.ndarray | None:
+    """The elimination order ``ordering`` stands for on ``laplacian(mesh, kind)``.
+
+    Nested dissection (:func:`ordering.nested_dissection`) of the matrix's own pattern, or
+    None: "let the solver order it" (``ordering = "solver"``, or ``auto`` on meshes under
+    :data:`ORDER_FACES` faces). Computed once per mesh, in the prefetch thread when there
+    is one.
+
+    Returns
+    -------
+    (n,) int64 permutation of the vertices, or None
+    """
+    if not _uses_nd(mesh, ordering):
+        return None
+    L = laplacian(mesh, kind)           # joins a prefetch, which may bring the order too
+    per_mesh = _CACHE[mesh]
+    if (kind, "order") not in per_mesh:
+        per_mesh[(kind, "order")] = _nd_order(mesh.vertices, L)
+    return per_mesh[(kind, "order")]
+
+
+def _nd_order(vertices, L) -> np.ndarray:
+    from .ordering import laplacian_edges, nested_dissection
+
+    rows, cols = laplacian_edges(L)
+    return nested_dissection(vertices, rows, cols)
 
 
 def _cached(mesh, kind: str):
@@ -204,6 +252,8 @@ def _cached(mesh, kind: str):
         thread.join()
         if "value" in box and kind not in per_mesh:
             per_mesh[kind] = box["value"]
+            if "order" in box:
+                per_mesh[(kind, "order")] = box["order"]
     if kind not in per_mesh:
         if kind == "intrinsic":
             per_mesh[kind] = _intrinsic_with_source(mesh.vertices, mesh.faces)
@@ -250,8 +300,12 @@ class _CholmodFactor:
     (docs/field-and-endpoints.md).
     """
 
-    def __init__(self, A: sp.spmatrix | None = None, lower: tuple | None = None):
-        """Factor ``A``, or the matrix given by its lower-triangle triplets ``(rows, cols, values, size)``."""
+    def __init__(self, A: sp.spmatrix | None = None, lower: tuple | None = None,
+                 order: np.ndarray | None = None):
+        """Factor ``A``, or the matrix given by its lower-triangle triplets ``(rows, cols, values, size)``.
+
+        ``order``, a (p,) permutation, is the elimination order to use instead of AMD's.
+        """
         try:
             import cvxopt
             from cvxopt import cholmod
@@ -263,7 +317,15 @@ class _CholmodFactor:
         r, c, x, size = lower
         M = cvxopt.spmatrix(x, np.asarray(r, dtype=np.int64), np.asarray(c, dtype=np.int64), (size, size))
         self._cvxopt, self._cholmod = cvxopt, cholmod
-        self._F = cholmod.symbolic(M)
+        cholmod.options.clear()            # a module-wide dict: say exactly what this factor uses
+        if order is None:
+            self._F = cholmod.symbolic(M)
+        else:
+            cholmod.options["nmethods"] = 1    # the given order only (0 would run AMD too)
+            try:
+                self._F = cholmod.symbolic(M, p=cvxopt.matrix(np.asarray(order, dtype=np.int64)))
+            finally:
+                cholmod.options.clear()
         try:
             cholmod.numeric(M, self._F)
         except ArithmeticError:           # not positive definite: a part with no endpoint
@@ -298,13 +360,28 @@ def free_block_lower(L: sp.csr_matrix, free: np.ndarray) -> tuple:
     return r[keep], c[keep], L.data[keep], len(free)
 
 
-def factorize(A: sp.spmatrix, solver: str = "auto"):
+class _Permuted:
+    """A factor of ``A[order][:, order]`` that solves systems in ``A``'s own numbering."""
+
+    def __init__(self, factor, order: np.ndarray):
+        self._factor, self._order = factor, order
+
+    def solve(self, b: np.ndarray) -> np.ndarray:
+        x = np.empty_like(np.asarray(b, dtype=np.float64))
+        x[self._order] = self._factor.solve(np.ascontiguousarray(np.asarray(b, dtype=np.float64)[self._order]))
+        return x
+
+
+def factorize(A: sp.spmatrix, solver: str = "auto", order: np.ndarray | None = None):
     """Factor the symmetric positive definite ``A`` once; the result has ``solve(b)``.
 
     Parameters
     ----------
     A : (p, p) sparse float64
     solver : one of :data:`FACTORING` or ``auto``
+    order : (p,) int64, optional
+        Elimination order to use instead of the solver's own. SuperLU then factors the
+        permuted matrix in that order with diagonal pivots (both ``superlu-*`` alike).
 
     Returns
     -------
@@ -312,13 +389,18 @@ def factorize(A: sp.spmatrix, solver: str = "auto"):
     """
     solver = resolve_solver(solver)
     if solver == "cholmod":
-        return _CholmodFactor(A)
+        return _CholmodFactor(A, order=order)
     if solver not in ("superlu-mmd", "superlu-colamd"):
         raise ConfigError(f"solver {solver!r} does not factor; use one of {', '.join(FACTORING)}")
     from scipy.sparse.linalg import splu
 
     A = sp.csc_matrix(A)
     try:
+        if order is not None:
+            order = np.asarray(order, dtype=np.int64)
+            lu = splu(A[order][:, order].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                      options={"SymmetricMode": True})
+            return _Permuted(lu, order)
         if solver == "superlu-mmd":
             # A is symmetric positive definite: a symmetric ordering of A + A^T and no row
             # pivoting (diagonal pivots are always acceptable) keep the fill-in of a Cholesky
@@ -343,7 +425,7 @@ def _cholespy(A: sp.csc_matrix, b: np.ndarray) -> np.ndarray:
 
 
 def solve_dirichlet(L: sp.spmatrix, fixed: np.ndarray, values: np.ndarray,
-                    solver: str = "auto") -> np.ndarray:
+                    solver: str = "auto", order: np.ndarray | None = None) -> np.ndarray:
     """Solve ``L u = 0`` on the free vertices with ``u[fixed] = values``.
 
     Parameters
@@ -356,6 +438,9 @@ def solve_dirichlet(L: sp.spmatrix, fixed: np.ndarray, values: np.ndarray,
     values : (k,) float64
         Their values.
     solver : {"auto", "cholmod", "superlu-mmd", "superlu-colamd", "spsolve", "cholespy"}
+    order : (n,) int64, optional
+        Elimination order of the vertices for the factoring solvers (:func:`laplacian_order`);
+        None lets the solver order. ``spsolve`` and ``cholespy`` order themselves.
 
     Returns
     -------
@@ -375,7 +460,7 @@ def solve_dirichlet(L: sp.spmatrix, fixed: np.ndarray, values: np.ndarray,
     if len(free) == 0:
         return u
     if solver in FACTORING:
-        return DirichletFactor(L, fixed, solver).solve(values)
+        return DirichletFactor(L, fixed, solver, order).solve(values)
     A = L[free][:, free].tocsc()
     b = -(L[free][:, fixed] @ values)
     if solver == "spsolve":
@@ -396,20 +481,35 @@ def solve_dirichlet(L: sp.spmatrix, fixed: np.ndarray, values: np.ndarray,
 _SOLUTIONS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
-def _key(kind: str, solver: str, fixed: np.ndarray, values: np.ndarray) -> tuple:
+def _key(kind: str, solver: str, fixed: np.ndarray, values: np.ndarray, ordering: str) -> tuple:
     o = np.argsort(fixed, kind="stable")
-    return (kind, solver, np.asarray(fixed)[o].tobytes(), np.asarray(values, dtype=np.float64)[o].tobytes())
+    return (kind, solver, ordering, np.asarray(fixed)[o].tobytes(),
+            np.asarray(values, dtype=np.float64)[o].tobytes())
 
 
-def remember_solution(mesh, kind: str, solver: str, fixed, values, u: np.ndarray) -> None:
+def remember_solution(mesh, kind: str, solver: str, fixed, values, u: np.ndarray,
+                      ordering: str = "auto") -> None:
     """Keep a raw solution so a later solve of the same problem on the same mesh reuses it
     (the auto endpoint detector solves the harmonic field the field stage then asks for)."""
-    _SOLUTIONS.setdefault(mesh, {})[_key(kind, solver, fixed, values)] = u.copy()
+    _SOLUTIONS.setdefault(mesh, {})[_key(kind, solver, fixed, values, ordering)] = u.copy()
 
 
-def recall_solution(mesh, kind: str, solver: str, fixed, values) -> np.ndarray | None:
-    u = _SOLUTIONS.get(mesh, {}).get(_key(kind, solver, fixed, values))
+def recall_solution(mesh, kind: str, solver: str, fixed, values, ordering: str = "auto") -> np.ndarray | None:
+    u = _SOLUTIONS.get(mesh, {}).get(_key(kind, solver, fixed, values, ordering))
     return None if u is None else u.copy()
+
+
+def _free_order(order: np.ndarray | None, is_free: np.ndarray) -> np.ndarray | None:
+    """An elimination order of all vertices, restricted to the free ones (free indices).
+
+    Dropping the few constrained vertices from a nested-dissection order leaves one of the
+    free block (their separators only lose a vertex).
+    """
+    if order is None:
+        return None
+    order = np.asarray(order, dtype=np.int64)
+    index = np.cumsum(is_free) - 1                  # free index of each free vertex
+    return index[order[is_free[order]]]
 
 
 class DirichletFactor:
@@ -429,9 +529,14 @@ class DirichletFactor:
     solver : str
         One of :data:`SOLVERS`; those in :data:`FACTORING` (and ``auto``) factor once, the
         others solve directly each time.
+    order : (n,) int64, optional
+        Elimination order of all the vertices for the factoring solvers
+        (:func:`laplacian_order`), restricted here to the free ones; None lets the solver
+        order (CHOLMOD's AMD, SuperLU's MMD or COLAMD).
     """
 
-    def __init__(self, L: sp.spmatrix, fixed: np.ndarray, solver: str = "auto"):
+    def __init__(self, L: sp.spmatrix, fixed: np.ndarray, solver: str = "auto",
+                 order: np.ndarray | None = None):
         solver = resolve_solver(solver)
         self.L = sp.csr_matrix(L)
         self.fixed = np.asarray(fixed, dtype=np.int64)
@@ -444,9 +549,10 @@ class DirichletFactor:
         self.Lfc = sp.csr_matrix(self.L[self.fixed].T)[self.free]
         self._lu = None
         if solver == "cholmod" and len(self.free):
-            self._lu = _CholmodFactor(lower=free_block_lower(self.L, self.free))
+            self._lu = _CholmodFactor(lower=free_block_lower(self.L, self.free),
+                                      order=_free_order(order, is_free))
         elif solver in FACTORING and len(self.free):
-            self._lu = factorize(self.L[self.free][:, self.free], solver)
+            self._lu = factorize(self.L[self.free][:, self.free], solver, _free_order(order, is_free))
         self._phi: dict = {}
         self._last: tuple | None = None     # (values, solution) of the last solve_freed
 
