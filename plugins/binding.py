@@ -22,42 +22,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from skelframe.distances import point_segment_distances
+
 __all__ = ["point_segment_distances", "nearest_bone", "rigid_binding"]
 
 #: points processed per block, so memory stays ``O(CHUNK * bones)`` on large meshes
 CHUNK = 32768
-
-
-def point_segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Euclidean distance from every point to every segment.
-
-    Parameters
-    ----------
-    points : (n, 3) float
-        Query points.
-    a, b : (s, 3) float
-        Segment end points; a zero-length segment (``a == b``) is the point ``a``.
-
-    Returns
-    -------
-    (n, s) float64
-        ``d[i, k]`` is the distance from ``points[i]`` to segment ``k``.
-    """
-    p = np.asarray(points, dtype=np.float64)
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise ValueError(f"points must have shape (n, 3), got {p.shape}")
-    if a.shape != b.shape or a.ndim != 2 or a.shape[1] != 3:
-        raise ValueError(f"segment ends must both have shape (s, 3), got {a.shape} and {b.shape}")
-    ab = b - a                                   # (s, 3)
-    len2 = np.einsum("ij,ij->i", ab, ab)         # (s,)
-    safe = np.where(len2 > 0, len2, 1.0)
-    ap = p[:, None, :] - a[None, :, :]           # (n, s, 3)
-    t = np.einsum("nsk,sk->ns", ap, ab) / safe   # (n, s) projection parameter
-    t = np.where(len2 > 0, np.clip(t, 0.0, 1.0), 0.0)
-    closest = ap - t[..., None] * ab[None, :, :]
-    return np.sqrt(np.einsum("nsk,nsk->ns", closest, closest))
 
 
 def nearest_bone(points: np.ndarray, joints: np.ndarray, parents: np.ndarray) -> np.ndarray:

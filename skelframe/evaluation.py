@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .artifacts import Mesh, Skeleton
+from .distances import point_segment_distances
 from .errors import SkelframeError
 
 __all__ = [
@@ -212,29 +213,6 @@ def clean_skeleton(sk: Skeleton, mesh: Mesh, dup_tolerance: float = DUP_TOLERANC
 # ---------------------------------------------------------------------------------------
 # distances
 # ---------------------------------------------------------------------------------------
-def point_segment_distances(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Euclidean distance from every point to every segment.
-
-    Parameters
-    ----------
-    points : (p, 3) float
-    a, b : (s, 3) float
-        Segment end points.
-
-    Returns
-    -------
-    (p, s) float64
-    """
-    points = np.asarray(points, float)
-    a = np.asarray(a, float)
-    ab = np.asarray(b, float) - a
-    ll = np.einsum("ij,ij->i", ab, ab)
-    ap = points[:, None, :] - a[None, :, :]
-    t = np.einsum("psk,sk->ps", ap, ab) / np.where(ll > 0, ll, 1.0)
-    t = np.clip(np.where(ll > 0, t, 0.0), 0.0, 1.0)
-    return np.linalg.norm(ap - t[..., None] * ab[None], axis=2)
-
-
 def _nearest(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """(len(p),) distance from each point of p to the nearest point of q."""
     from scipy.spatial import cKDTree
