@@ -31,9 +31,11 @@ __all__ = ["LAPLACIANS", "SOLVERS", "laplacian", "laplacian_source", "cotangent_
 
 LAPLACIANS = ("intrinsic", "cotangent")
 #: ``auto`` is CHOLMOD's supernodal Cholesky when the optional package cvxopt is installed
-#: (``pip install skelframe[cholmod]``; 0.13 s on the horse, 1.8 s at 1M faces), else SuperLU
-#: with the symmetric ordering (0.27 s and 10 s), the fastest with a permissive licence
-#: (benchmarks/bench_solvers.py, docs/field-and-endpoints.md)
+#: (``pip install skelframe[cholmod]``), else SuperLU with a symmetric ordering and diagonal
+#: pivots, the fastest with a permissive licence. In the nested-dissection order
+#: (:data:`ORDERINGS`), on one slow moment of the project's host: CHOLMOD 0.14 s on the horse
+#: and 2.6 s at 1M faces, SuperLU 0.34 s and 7 s (benchmarks/bench_solvers.py,
+#: docs/field-and-endpoints.md)
 SOLVERS = ("auto", "cholmod", "superlu-mmd", "superlu-colamd", "spsolve", "cholespy")
 #: the solvers that factor once and solve many times
 FACTORING = ("cholmod", "superlu-mmd", "superlu-colamd")
@@ -295,9 +297,8 @@ _SINGULAR = ("the Laplace system is singular: part of the mesh has no area (dege
 class _CholmodFactor:
     """CHOLMOD's Cholesky factor of a symmetric positive definite matrix (through cvxopt).
 
-    CHOLMOD picks supernodal or simplicial itself and orders with AMD; on surface-mesh
-    Laplacians it is 2x faster than SuperLU on the horse and 5x at 1M faces
-    (docs/field-and-endpoints.md).
+    Supernodal, ordered with AMD or with the given order; on surface-mesh Laplacians it is
+    2-3x faster than SuperLU in the same order (docs/field-and-endpoints.md).
     """
 
     def __init__(self, A: sp.spmatrix | None = None, lower: tuple | None = None,
@@ -317,19 +318,24 @@ class _CholmodFactor:
         r, c, x, size = lower
         M = cvxopt.spmatrix(x, np.asarray(r, dtype=np.int64), np.asarray(c, dtype=np.int64), (size, size))
         self._cvxopt, self._cholmod = cvxopt, cholmod
-        cholmod.options.clear()            # a module-wide dict: say exactly what this factor uses
-        if order is None:
-            self._F = cholmod.symbolic(M)
-        else:
-            cholmod.options["nmethods"] = 1    # the given order only (0 would run AMD too)
-            try:
-                self._F = cholmod.symbolic(M, p=cvxopt.matrix(np.asarray(order, dtype=np.int64)))
-            finally:
-                cholmod.options.clear()
+        # cholmod.options is one dict for the whole process: set exactly what this factor
+        # uses (CHOLMOD's defaults; with an order, that order only: nmethods 0 would run AMD
+        # too and keep the better), and give the caller's settings back afterwards
+        saved = dict(cholmod.options)
+        cholmod.options.clear()
         try:
+            if order is None:
+                self._F = cholmod.symbolic(M)
+            else:
+                cholmod.options["nmethods"] = 1
+                self._F = cholmod.symbolic(M, p=cvxopt.matrix(np.asarray(order, dtype=np.int64)))
+                cholmod.options.clear()
             cholmod.numeric(M, self._F)
         except ArithmeticError:           # not positive definite: a part with no endpoint
             raise StageError(_SINGULAR + " (CHOLMOD: not positive definite)") from None
+        finally:
+            cholmod.options.clear()
+            cholmod.options.update(saved)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         B = self._cvxopt.matrix(np.asarray(b, dtype=np.float64))

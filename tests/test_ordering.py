@@ -138,3 +138,18 @@ def test_the_pipeline_in_either_order_is_deterministic_and_agrees(fox, monkeypat
     assert np.array_equal(nd.skeleton.joints, nd_prefetched.skeleton.joints)
     np.testing.assert_allclose(nd.field.values, own.field.values, rtol=0, atol=1e-9)
     assert nd.skeleton.n_joints == own.skeleton.n_joints
+
+
+@needs_cholmod
+def test_the_callers_cholmod_options_are_left_as_they_were(fox):
+    from cvxopt import cholmod
+
+    L = lap.laplacian(fox, "intrinsic")
+    order = lap.laplacian_order(fox, "intrinsic", "nested-dissection")
+    cholmod.options["postorder"] = True
+    try:
+        u = lap.solve_dirichlet(L, np.array([148, 46]), np.array([0.0, 1.0]), "cholmod", order=order)
+        assert cholmod.options == {"postorder": True}
+    finally:
+        cholmod.options.clear()
+    assert np.all(np.isfinite(u))
