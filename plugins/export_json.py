@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 
+import skelframe
 from skelframe import hookimpl
 from skelframe.atomic import atomic_path
 from skelframe.jsonable import to_jsonable
@@ -21,6 +22,7 @@ def skeleton_document(result) -> dict:
     doc = {
         "schema": SCHEMA,
         "version": VERSION,
+        "skelframe": skelframe.__version__,
         "joints": [
             {"name": sk.names[i], "parent": int(sk.parents[i]),
              "position": [float(x) for x in sk.joints[i]], "label": sk.labels[i]}

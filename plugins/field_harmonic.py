@@ -27,7 +27,7 @@ from skelframe.uniq import unique_ints
 from .extrema import free_extrema, is_strict_max, is_strict_min, sos_order, sos_rank
 from . import laplacian as _laplacian
 from .laplacian import (FACTORING, LAPLACIANS, ORDERINGS, SOLVERS, laplacian, laplacian_order, laplacian_source,
-                        recall_solution, resolve_solver, solve_dirichlet)
+                        recall_solution, resolve_solver, solve_dirichlet, uses_nested_dissection)
 
 __all__ = ["HarmonicField", "harmonic_field", "remove_free_extrema", "check_reachable"]
 
@@ -473,12 +473,13 @@ def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: 
     f = recall_solution(mesh, laplacian_kind, solver, fixed, values, ordering)
     reused = f is not None
     concrete = resolve_solver(solver)
-    order = laplacian_order(mesh, laplacian_kind, ordering) if concrete in FACTORING else None
+    uses_nd = concrete in FACTORING and uses_nested_dissection(mesh, ordering)
     if f is None:
+        order = laplacian_order(mesh, laplacian_kind, ordering) if uses_nd else None
         f = solve_dirichlet(L, fixed, values, solver=solver, order=order)
     t2 = time.perf_counter()
     info = {"laplacian": laplacian_kind, "laplacian_source": laplacian_source(mesh, laplacian_kind),
-            "solver": concrete, "ordering": _ordering_used(concrete, order),
+            "solver": concrete, "ordering": _ordering_used(concrete, uses_nd),
             "seconds_laplacian": round(t1 - t0, 6), "seconds_solve": round(t2 - t1, 6),
             "solve_reused": reused}
     if repair:
@@ -492,9 +493,9 @@ def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: 
     return f, info
 
 
-def _ordering_used(solver: str, order) -> str:
+def _ordering_used(solver: str, nested_dissection: bool) -> str:
     """What ordered the factor: ``nested-dissection``, or the solver's own method."""
-    if order is not None:
+    if nested_dissection:
         return "nested-dissection"
     return {"cholmod": "amd", "superlu-mmd": "mmd", "superlu-colamd": "colamd"}.get(solver, "solver")
 
@@ -521,9 +522,16 @@ class HarmonicField(FieldSolver):
                               "pip install \"skelframe[cholmod]\" (or use solver = \"auto\")")
 
     def prepare(self, mesh):
-        """Build the Laplacian of big meshes in a background thread (:func:`laplacian.prefetch`)."""
-        if self.laplacian in LAPLACIANS and self.ordering in ORDERINGS:
-            _laplacian.prefetch(mesh, self.laplacian, self.ordering)
+        """Build the Laplacian of big meshes in a background thread (:func:`laplacian.prefetch`),
+        and the elimination order when the solver factors and the ordering asks for one."""
+        if self.laplacian not in LAPLACIANS or self.ordering not in ORDERINGS or self.solver not in SOLVERS:
+            return                       # validate() reports it
+        factors = resolve_solver(self.solver) in FACTORING
+        _laplacian.prefetch(mesh, self.laplacian, self.ordering if factors else None)
+
+    def release(self, mesh):
+        """Drop what :meth:`prepare` started for ``mesh``."""
+        _laplacian.discard(mesh)
 
     def run(self, mesh, endpoints):
         self.validate()

@@ -27,7 +27,7 @@ from skelframe.errors import ConfigError, StageError
 __all__ = ["LAPLACIANS", "SOLVERS", "laplacian", "laplacian_source", "cotangent_laplacian",
            "intrinsic_laplacian", "solve_dirichlet", "cholespy_available", "cholmod_available", "resolve_solver",
            "factorize", "free_block_lower", "DirichletFactor", "remember_solution", "recall_solution",
-           "laplacian_order", "prefetch", "ORDERINGS"]
+           "laplacian_order", "uses_nested_dissection", "prefetch", "discard", "ORDERINGS"]
 
 LAPLACIANS = ("intrinsic", "cotangent")
 #: ``auto`` is CHOLMOD's supernodal Cholesky when the optional package cvxopt is installed
@@ -53,6 +53,8 @@ PREFETCH_FACES = 50_000
 ORDER_FACES = 50_000
 _PENDING: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()   # mesh -> {kind: (thread, box)}
 _LOCK = threading.Lock()
+#: cvxopt.cholmod.options is one dict for the process: one factorisation at a time sets it
+_CHOLMOD_LOCK = threading.Lock()
 
 
 def cotangent_laplacian(vertices: np.ndarray, faces: np.ndarray) -> sp.csr_matrix:
@@ -164,24 +166,27 @@ def prefetch(mesh, kind: str = "intrinsic", ordering: str = "auto") -> None:
     The pipeline calls this (through :meth:`FieldSolver.prepare`) before its other mesh-only
     work (the mesh report, the distance from the head, the persistence of its maxima). The
     build is vectorised numpy, which releases the GIL in its array operations, so on two
-    cores the two overlap: about 0.4 s saved at 1M faces. The thread computes exactly what
-    :func:`laplacian` would (same function, same arrays), so results do not depend on it.
-    Only the numpy construction runs there: a mesh it cannot take (not manifold, or any
-    error) leaves nothing behind, and :func:`laplacian` then builds it (and reports the
-    error) in the caller's thread, as without a prefetch.
+    cores the two overlap: 0.4-0.7 s saved at 1M faces. The thread computes exactly what
+    :func:`laplacian` and :func:`laplacian_order` would (same functions, same arrays), so
+    results do not depend on it. Only the numpy constructions run there (the Laplacian, and
+    the nested-dissection order when asked): a mesh they cannot take (not manifold, or any
+    error) leaves nothing behind, and :func:`laplacian` then builds it (falling back to
+    robust-laplacian, or reporting the error) in the caller's thread, as without a prefetch.
 
     Parameters
     ----------
     mesh : skelframe.artifacts.Mesh
         Meshes with fewer than :data:`PREFETCH_FACES` faces are left alone.
     kind : {"intrinsic", "cotangent"}
-    ordering : one of :data:`ORDERINGS`
+    ordering : one of :data:`ORDERINGS`, or None
         When it asks for nested dissection (:func:`laplacian_order`), the thread computes
-        that order too.
+        that order too; None (a solver that does not factor) computes no order.
     """
-    if kind not in LAPLACIANS or ordering not in ORDERINGS or mesh.n_faces < PREFETCH_FACES:
+    if kind not in LAPLACIANS or mesh.n_faces < PREFETCH_FACES:
         return
-    with_order = _uses_nd(mesh, ordering)
+    if ordering is not None and ordering not in ORDERINGS:
+        return
+    with_order = ordering is not None and uses_nested_dissection(mesh, ordering)
     with _LOCK:
         if kind in _CACHE.get(mesh, {}) or kind in _PENDING.get(mesh, {}):
             return
@@ -209,7 +214,9 @@ def prefetch(mesh, kind: str = "intrinsic", ordering: str = "auto") -> None:
         thread.start()
 
 
-def _uses_nd(mesh, ordering: str) -> bool:
+def uses_nested_dissection(mesh, ordering: str) -> bool:
+    """Whether ``ordering`` means skelframe's nested dissection on ``mesh`` (its size decides
+    for ``auto``); a ConfigError for an unknown ordering."""
     if ordering not in ORDERINGS:
         raise ConfigError(f"ordering must be one of {', '.join(ORDERINGS)}, got {ordering!r}")
     return ordering == "nested-dissection" or (ordering == "auto" and mesh.n_faces >= ORDER_FACES)
@@ -227,7 +234,7 @@ def laplacian_order(mesh, kind: str = "intrinsic", ordering: str = "auto") -> np
     -------
     (n,) int64 permutation of the vertices, or None
     """
-    if not _uses_nd(mesh, ordering):
+    if not uses_nested_dissection(mesh, ordering):
         return None
     L = laplacian(mesh, kind)           # joins a prefetch, which may bring the order too
     per_mesh = _CACHE[mesh]
@@ -241,6 +248,13 @@ def _nd_order(vertices, L) -> np.ndarray:
 
     rows, cols = laplacian_edges(L)
     return nested_dissection(vertices, rows, cols)
+
+
+def discard(mesh) -> None:
+    """Forget what :func:`prefetch` started for ``mesh`` (the pipeline calls it when a repair
+    replaced the mesh). A running thread cannot be stopped; its result is dropped."""
+    with _LOCK:
+        _PENDING.pop(mesh, None)
 
 
 def _cached(mesh, kind: str):
@@ -321,21 +335,22 @@ class _CholmodFactor:
         # cholmod.options is one dict for the whole process: set exactly what this factor
         # uses (CHOLMOD's defaults; with an order, that order only: nmethods 0 would run AMD
         # too and keep the better), and give the caller's settings back afterwards
-        saved = dict(cholmod.options)
-        cholmod.options.clear()
-        try:
-            if order is None:
-                self._F = cholmod.symbolic(M)
-            else:
-                cholmod.options["nmethods"] = 1
-                self._F = cholmod.symbolic(M, p=cvxopt.matrix(np.asarray(order, dtype=np.int64)))
-                cholmod.options.clear()
-            cholmod.numeric(M, self._F)
-        except ArithmeticError:           # not positive definite: a part with no endpoint
-            raise StageError(_SINGULAR + " (CHOLMOD: not positive definite)") from None
-        finally:
+        with _CHOLMOD_LOCK:
+            saved = dict(cholmod.options)
             cholmod.options.clear()
-            cholmod.options.update(saved)
+            try:
+                if order is None:
+                    self._F = cholmod.symbolic(M)
+                else:
+                    cholmod.options["nmethods"] = 1
+                    self._F = cholmod.symbolic(M, p=cvxopt.matrix(_check_order(order, size)))
+                    cholmod.options.clear()
+                cholmod.numeric(M, self._F)
+            except ArithmeticError:           # not positive definite: a part with no endpoint
+                raise StageError(_SINGULAR + " (CHOLMOD: not positive definite)") from None
+            finally:
+                cholmod.options.clear()
+                cholmod.options.update(saved)
 
     def solve(self, b: np.ndarray) -> np.ndarray:
         B = self._cvxopt.matrix(np.asarray(b, dtype=np.float64))
@@ -364,6 +379,16 @@ def free_block_lower(L: sp.csr_matrix, free: np.ndarray) -> tuple:
     c = new[L.indices]
     keep = (c >= 0) & (c <= r)          # c <= r also drops r == -1, as c >= 0 there
     return r[keep], c[keep], L.data[keep], len(free)
+
+
+def _check_order(order, n: int) -> np.ndarray:
+    """``order`` as (n,) int64 if it is a permutation of ``0 .. n-1``; else a ConfigError."""
+    o = np.asarray(order)
+    if o.shape != (n,) or not np.issubdtype(o.dtype, np.integer) or (
+            n and (o.min() < 0 or o.max() >= n or np.bincount(o, minlength=n).max() != 1)):
+        raise ConfigError(f"order must be a permutation of the {n} unknowns, got an array of "
+                          f"shape {o.shape} and dtype {o.dtype} that is not one")
+    return o.astype(np.int64, copy=False)
 
 
 class _Permuted:
@@ -403,7 +428,7 @@ def factorize(A: sp.spmatrix, solver: str = "auto", order: np.ndarray | None = N
     A = sp.csc_matrix(A)
     try:
         if order is not None:
-            order = np.asarray(order, dtype=np.int64)
+            order = _check_order(order, A.shape[0])
             lu = splu(A[order][:, order].tocsc(), permc_spec="NATURAL", diag_pivot_thresh=0.0,
                       options={"SymmetricMode": True})
             return _Permuted(lu, order)
@@ -513,7 +538,7 @@ def _free_order(order: np.ndarray | None, is_free: np.ndarray) -> np.ndarray | N
     """
     if order is None:
         return None
-    order = np.asarray(order, dtype=np.int64)
+    order = _check_order(order, len(is_free))
     index = np.cumsum(is_free) - 1                  # free index of each free vertex
     return index[order[is_free[order]]]
 

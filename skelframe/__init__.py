@@ -4,7 +4,7 @@ The core (this package) holds the artifacts, the hook specifications, the stage 
 the pipeline, config and mesh I/O, and the command line. The stages themselves live in
 plugins, the built-in ones included.
 """
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 from .artifacts import ContourGraph, Endpoints, Mesh, Rig, ScalarField, Skeleton  # noqa: E402
 from .errors import ConfigError, MeshError, SkelframeError, StageError  # noqa: E402

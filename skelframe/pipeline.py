@@ -161,6 +161,7 @@ class Pipeline:
             ran["repair"] = {"name": repair.name, **repair.get_params()}
         info["repair"] = report
         if work is not mesh:
+            fs.release(mesh)
             fs.prepare(work)
         whead = int(head) if work is mesh else _nearest_vertex(work, mesh.vertices[int(head)])
 

@@ -110,6 +110,10 @@ class FieldSolver(Stage):
         detector's work. It must return at once and must not change any result.
         """
 
+    def release(self, mesh) -> None:
+        """Drop what :meth:`prepare` started for ``mesh``; by default nothing. The pipeline
+        calls it when a repair replaced ``mesh`` by another."""
+
 
 class GraphBuilder(Stage):
     """Builds and filters the contour graph. ``run(mesh, field, endpoints) -> ContourGraph``."""

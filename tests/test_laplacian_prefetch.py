@@ -58,3 +58,13 @@ def test_the_pipeline_gives_the_same_skeleton_with_and_without_it(fox, monkeypat
         runs.append((res.skeleton.joints.copy(), res.field.values.copy()))
     assert np.array_equal(runs[0][0], runs[1][0])
     assert np.array_equal(runs[0][1], runs[1][1])
+
+
+def test_a_repaired_mesh_drops_the_start_made_on_the_input(load_shared, monkeypatch):
+    # one unreferenced vertex: the auto repair cleans it, so the input's prefetch is wasted
+    monkeypatch.setattr(lap, "PREFETCH_FACES", 0)
+    horse, _ = load_shared("homer")
+    mesh = Mesh(np.vstack([horse.vertices, [[9.0, 9.0, 9.0]]]), horse.faces)
+    res = Pipeline({"template": {"name": "none"}, "export": {"formats": ["json"]}}).run(mesh, 3026)
+    assert res.work_mesh is not mesh
+    assert mesh not in lap._PENDING

@@ -153,3 +153,47 @@ def test_the_callers_cholmod_options_are_left_as_they_were(fox):
     finally:
         cholmod.options.clear()
     assert np.all(np.isfinite(u))
+
+
+@pytest.mark.parametrize("solver", FACTORING)
+def test_an_order_that_is_not_a_permutation_is_refused(fox, solver):
+    from skelframe.errors import ConfigError
+
+    L = lap.laplacian(fox, "intrinsic")
+    order = lap.laplacian_order(fox, "intrinsic", "nested-dissection")
+    for bad in (order[:-5], np.r_[order[:-1], order[0]], order.astype(float)):
+        with pytest.raises(ConfigError, match="permutation"):
+            lap.solve_dirichlet(L, np.array([148, 46]), np.array([0.0, 1.0]), solver, order=bad)
+
+
+@needs_cholmod
+def test_factorisations_in_two_threads_keep_their_options(fox, monkeypatch):
+    import sys
+    import threading
+
+    from cvxopt import cholmod
+
+    L = lap.laplacian(fox, "intrinsic")
+    order = lap.laplacian_order(fox, "intrinsic", "nested-dissection")
+    fixed, values = np.array([148, 46]), np.array([0.0, 1.0])
+    ref = {True: lap.solve_dirichlet(L, fixed, values, "cholmod", order=order),
+           False: lap.solve_dirichlet(L, fixed, values, "cholmod")}
+    bad = []
+
+    def work(with_order):
+        for _ in range(300):
+            u = lap.solve_dirichlet(L, fixed, values, "cholmod", order=order if with_order else None)
+            if not np.array_equal(u, ref[with_order]):
+                bad.append(with_order)
+
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)            # switch threads as often as possible
+    try:
+        threads = [threading.Thread(target=work, args=(w,)) for w in (True, False)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(old)
+    assert not bad and cholmod.options == {}
