@@ -71,6 +71,10 @@ __all__ = ["reeb_graph", "critical_vertices", "vertex_link_switches"]
 # Widest key of a packed sort (a non-negative int64 has 63 bits). Tests lower it to run the
 # argsort fallbacks, which only meshes too big for the packing take, on small meshes.
 _PACK_BITS = 63
+# Level components key each element by ``level * span + element``; the element ids (edge keys
+# ``a * n + b`` and ``n * n + v``) are renumbered densely first when that product would not
+# fit an int64 (k levels * n**2: above ~5M vertices with many critical levels).
+_KEY_LIMIT = 1 << 63
 # Up to this many sub-arcs (at most 1 << 16), pieces are grouped by a stable argsort of 8- or
 # 16-bit keys, which numpy does as a radix sort; beyond, by a packed sort.
 _RADIX_MAX = 1 << 16
@@ -463,8 +467,13 @@ def reeb_graph(faces: np.ndarray, values: np.ndarray, rank: np.ndarray | None = 
     # combine (level index, element) into one key; element ids < n*n + n, levels < k
     big = vkey_off + n
     crit_sorted = order[levels]                      # vertex id of each level
+    el_c = vkey_off + crit_sorted
+    if k * int(big) >= _KEY_LIMIT:                   # renumber the elements densely: same order
+        ids, dense = np.unique(np.concatenate([el_a, el_b, el_c]), return_inverse=True)
+        big = np.int64(len(ids))
+        el_a, el_b, el_c = dense[:C], dense[C:2 * C], dense[2 * C:]
     allkeys = np.concatenate([cut_li * big + el_a, cut_li * big + el_b,
-                              np.arange(k) * big + vkey_off + crit_sorted])
+                              np.arange(k) * big + el_c])
     # unique with inverse, by one sort (np.unique(return_inverse=True) is far slower)
     srt, perm = _sort_with_index(allkeys, k * int(big))
     first = np.ones(len(srt), dtype=bool)

@@ -189,6 +189,16 @@ def test_fallbacks_give_the_same_graph(monkeypatch, pack_bits, radix_max):
         _same_graph(reeb_graph(F, f), G)
 
 
+def test_keys_too_big_for_an_int64_are_renumbered_first(monkeypatch):
+    """Above ~5M vertices with many critical levels, level * (n*n + n) would overflow: the
+    element ids are then renumbered densely, which gives the same graph."""
+    cases = [(F, f) for F, f in _test_meshes()][:3]
+    want = [reeb_graph(F, f) for F, f in cases]
+    monkeypatch.setattr(rg, "_KEY_LIMIT", 0)
+    for (F, f), G in zip(cases, want):
+        _same_graph(reeb_graph(F, f), G)
+
+
 def test_rank_must_be_a_permutation():
     V, F = icosphere(1)
     f = V[:, 2]
