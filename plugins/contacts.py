@@ -17,7 +17,7 @@ import networkx as nx
 import numpy as np
 
 from .contours import contour_centre
-from .graph_filter import arc_weight, graph_range, splice_node
+from .graph_filter import arc_parts, arc_weight, graph_range, splice_node
 
 __all__ = ["unglue_contacts"]
 
@@ -32,12 +32,24 @@ def _arcs(G, u, side):
     return [(x, k, e) for _, x, k, e in G.edges(u, keys=True, data=True) if x != u and e[end] == u]
 
 
-def _centre(mesh, values, G, e, node) -> np.ndarray:
-    c, _ = contour_centre(mesh.vertices, mesh.faces, values, e["tris"], e["span"], arc_end_level(e, node))
+def _centre(mesh, values, G, e, node, cache: dict | None = None) -> np.ndarray:
+    level = arc_end_level(e, node)
+    parts = arc_parts(e)
+    # an arc is known by the arrays it was concatenated from: the copies of one graph share
+    # them, and splicing the same arcs again concatenates the same parts in the same order
+    key = (tuple(id(a) for pair in parts for a in pair), float(level))
+    hit = cache.get(key) if cache is not None else None
+    if hit is not None and all(a is b for pa, pb in zip(hit[0], parts) for a, b in zip(pa, pb)):
+        c = hit[1]
+    else:
+        c, _ = contour_centre(mesh.vertices, mesh.faces, values, e["tris"], e["span"], level)
+        if cache is not None:        # keep the arrays: their ids stay theirs while cached
+            cache[key] = (parts, c)
     return mesh.vertices[G.nodes[node]["vertex"]] if c is None else c
 
 
-def unglue_contacts(G: nx.MultiGraph, mesh, values: np.ndarray, protected=(), max_bridge: float = 0.2) -> list:
+def unglue_contacts(G: nx.MultiGraph, mesh, values: np.ndarray, protected=(), max_bridge: float = 0.2,
+                    centres: dict | None = None) -> list:
     """Replace every join node of ``G`` (in place) as the module docstring says.
 
     Parameters
@@ -51,6 +63,10 @@ def unglue_contacts(G: nx.MultiGraph, mesh, values: np.ndarray, protected=(), ma
         Nodes to leave alone (the head).
     max_bridge : float
         Longest arc weight δ between a join and a split to look through.
+    centres : dict, optional
+        Contour centres already cut, for callers that unglue many variants of one graph on
+        one field (the σ search scores each candidate this way): an arc's triangles are
+        shared by the graph's copies, so a centre is cut once per arc and level.
 
     Returns
     -------
@@ -86,8 +102,8 @@ def unglue_contacts(G: nx.MultiGraph, mesh, values: np.ndarray, protected=(), ma
         if len(below) < 2 or not above:
             skip.add(j)        # a plain end of the graph (or nothing to pair): leave it
             continue
-        pa = [_centre(mesh, values, G, e, j) for _, _, e in below]
-        pb = [_centre(mesh, values, G, e, j) for _, _, e in above]
+        pa = [_centre(mesh, values, G, e, j, centres) for _, _, e in below]
+        pb = [_centre(mesh, values, G, e, j, centres) for _, _, e in above]
         # greedy pairing, nearest pairs first (deterministic: ties by index)
         pairs = sorted((float(np.linalg.norm(a - b)), i, t) for i, a in enumerate(pa) for t, b in enumerate(pb))
         partner: dict = {}

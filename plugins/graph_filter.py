@@ -30,6 +30,13 @@ def arc_weight(e: dict, frange: float) -> float:
     return abs(e["f_hi"] - e["f_lo"]) / frange
 
 
+def arc_parts(e: dict) -> tuple:
+    """The ``(tris, span)`` arrays an arc's own were concatenated from, in order (the arc's
+    own pair for an arc of the Reeb graph): equal parts mean equal arrays, so a result cut
+    from one arc's triangles can be reused for another (see ``contacts.unglue_contacts``)."""
+    return e.get("parts") or ((e["tris"], e["span"]),)
+
+
 def splice_node(G: nx.MultiGraph, u) -> tuple | None:
     """Replace a node of degree 2 (two distinct arcs) by one arc; returns the new arc key."""
     arcs = list(G.edges(u, keys=True, data=True))
@@ -41,7 +48,8 @@ def splice_node(G: nx.MultiGraph, u) -> tuple | None:
     b = y if lo_e is e1 else x
     attrs = dict(lo=a, hi=b, f_lo=min(e1["f_lo"], e2["f_lo"]), f_hi=max(e1["f_hi"], e2["f_hi"]),
                  tris=np.concatenate([lo_e["tris"], hi_e["tris"]]),
-                 span=np.concatenate([lo_e["span"], hi_e["span"]]))
+                 span=np.concatenate([lo_e["span"], hi_e["span"]]),
+                 parts=arc_parts(lo_e) + arc_parts(hi_e))
     G.remove_node(u)
     k = G.add_edge(a, b, **attrs)
     return (a, b, k)

@@ -32,14 +32,14 @@ def _counts(G) -> dict:
     return c
 
 
-def axis_score(G, head, mesh, values, tol=0.4) -> tuple:
+def axis_score(G, head, mesh, values, tol=0.4, centres: dict | None = None) -> tuple:
     """How well the symmetry axis of ``G`` captures the body (loops cut on a copy).
 
     (sum of squared sizes of the symmetry classes of two or more found along the axis,
-    minus unpaired leaves passed; axis length)
+    minus unpaired leaves passed; axis length). ``centres``: see :func:`unglue_contacts`.
     """
     H = G.copy()
-    unglue_contacts(H, mesh, values, protected={head})
+    unglue_contacts(H, mesh, values, protected={head}, centres=centres)
     break_loops(H, [])
     T = nx.Graph()
     T.add_nodes_from(H.nodes)
@@ -55,7 +55,7 @@ def axis_score(G, head, mesh, values, tol=0.4) -> tuple:
     return (paired - unpaired, len(sym["nodes"]))
 
 
-def choose_sigma(G, head, frange, protected, mesh, values, cap=SIGMA_CAP):
+def choose_sigma(G, head, frange, protected, mesh, values, cap=SIGMA_CAP, centres: dict | None = None):
     """σ for the paper's purpose: the smallest threshold that best reveals the symmetry axis.
 
     Contracting the light interior arcs merges the saddles that one symmetric branching
@@ -82,7 +82,7 @@ def choose_sigma(G, head, frange, protected, mesh, values, cap=SIGMA_CAP):
     for s in cands:
         H = G.copy()
         contract_interior(H, s, [], protected)
-        score = axis_score(H, head, mesh, values)
+        score = axis_score(H, head, mesh, values, centres=centres)
         tried.append([round(s, 6), *score])
         # the smallest σ wins a tie: contraction also drops the small loops it closes, and a
         # loop is better unglued (contacts.py) than contracted away
@@ -92,7 +92,7 @@ def choose_sigma(G, head, frange, protected, mesh, values, cap=SIGMA_CAP):
 
 
 def refine_contractions(G, head, frange, protected, mesh, values, history, cap=SIGMA_CAP,
-                        max_steps=32) -> list:
+                        max_steps=32, centres: dict | None = None) -> list:
     """After the σ threshold: contract single light interior arcs that improve the axis.
 
     One threshold cannot always do it: when the spine weighs less than the arc between the two
@@ -102,7 +102,7 @@ def refine_contractions(G, head, frange, protected, mesh, values, history, cap=S
     repeated until nothing helps. Contracts ``G`` in place; returns the weights contracted.
     """
     done = []
-    base = axis_score(G, head, mesh, values)
+    base = axis_score(G, head, mesh, values, centres=centres)
     for _ in range(max_steps):
         arcs = sorted((arc_weight(e, frange), u, v, k) for u, v, k, e in G.edges(keys=True, data=True)
                       if u != v and G.degree(u) > 1 and G.degree(v) > 1 and arc_weight(e, frange) < cap)
@@ -110,7 +110,7 @@ def refine_contractions(G, head, frange, protected, mesh, values, history, cap=S
             H = G.copy()
             if not _contract_one(H, u, v, k, protected, []):
                 continue
-            score = axis_score(H, head, mesh, values)
+            score = axis_score(H, head, mesh, values, centres=centres)
             if score[0] > base[0]:
                 _contract_one(G, u, v, k, protected, history)
                 base = score
@@ -229,8 +229,11 @@ class ReebGraphBuilder(GraphBuilder):
         keep = claimed_leaves(G, mesh, endpoints, head_node) if self.leaves == "endpoints" else None
         removed = prune_leaves(G, beta, history, protected, keep)
         tried = None
+        # contour centres cut while scoring candidate graphs, shared by all of them (the
+        # arcs of the copies share their triangle arrays; brainstem 3.8 -> 0.7 s), see contacts.py
+        centres: dict = {}
         if self.sigma == "auto":
-            sigma, tried = choose_sigma(G, head_node, frange, protected, mesh, values)
+            sigma, tried = choose_sigma(G, head_node, frange, protected, mesh, values, centres=centres)
         else:
             sigma = float(self.sigma)
         refined = []
@@ -241,8 +244,9 @@ class ReebGraphBuilder(GraphBuilder):
             for s0 in (sigma, 0.0):
                 H, hist = G.copy(), []
                 contract_interior(H, s0, hist, protected)
-                ref = refine_contractions(H, head_node, frange, protected, mesh, values, hist)
-                routes.append((axis_score(H, head_node, mesh, values)[0], -len(routes), s0, H, hist, ref))
+                ref = refine_contractions(H, head_node, frange, protected, mesh, values, hist, centres=centres)
+                routes.append((axis_score(H, head_node, mesh, values, centres=centres)[0], -len(routes), s0, H,
+                               hist, ref))
             _, _, sigma, H, hist, refined = max(routes, key=lambda r: (r[0], r[1]))
             G.clear()
             G.update(H)

@@ -27,3 +27,32 @@ def test_touching_knees_are_unglued_and_each_leg_keeps_its_side():
         # rerouted through the other knee, and reaches up to the hip (z > -0.5)
         assert chain and all(np.sign(sk.joints[k][0]) == side for k in chain)
         assert max(sk.joints[k][2] for k in chain) > -0.5
+
+
+def test_shared_contour_centres_change_nothing_and_are_reused(load_shared):
+    # brainstem's repaired proxy has many loops: the σ search unglues 150+ graph variants
+    from skelframe_plugins import contacts
+
+    mesh, row = load_shared("brainstem")
+    res = Pipeline({"template": {"name": "none"}, "export": {"formats": ["json"]}}).run(mesh, row["head"])
+    work, values = res.work_mesh, res.field.values
+    from skelframe_plugins.graph_reeb import find_head_node
+    from skelframe_plugins.reeb_graph import reeb_graph
+
+    G = reeb_graph(work.faces, values, res.field.rank)
+    head = find_head_node(G, work, res.endpoints.head)
+    plain, shared = G.copy(), G.copy()
+    cache: dict = {}
+    a = contacts.unglue_contacts(plain, work, values, protected={head})
+    b = contacts.unglue_contacts(shared, work, values, protected={head}, centres=cache)
+    assert a == b and len(cache) > 0
+    assert sorted(plain.edges(keys=True)) == sorted(shared.edges(keys=True))
+    n = len(cache)
+    calls = []
+    real = contacts.contour_centre
+    contacts.contour_centre = lambda *args: calls.append(1) or real(*args)
+    try:
+        contacts.unglue_contacts(G.copy(), work, values, protected={head}, centres=cache)
+    finally:
+        contacts.contour_centre = real
+    assert not calls and len(cache) == n       # a copy of the same graph: every centre reused
