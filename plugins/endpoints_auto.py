@@ -267,15 +267,14 @@ def _verify_candidates(mesh, head, d, kept, kp, rejected, field=None):
     remembered so the ``harmonic`` field stage that follows does not solve it again.
     """
     from .field_harmonic import HarmonicField, check_reachable, remove_free_extrema
-    from .laplacian import FACTORING, DirichletFactor, laplacian, laplacian_order, remember_solution, resolve_solver
+    from .laplacian import DirichletFactor, factor_order, laplacian, remember_solution
 
     field = field if field is not None else HarmonicField()
     check_reachable(mesh.adjacency, np.concatenate([[head], kept]).astype(np.int64), mesh.components)
     L = laplacian(mesh, field.laplacian)
     fixed = np.concatenate([[head], kept]).astype(np.int64)
     vals = np.concatenate([[0.0], d[kept]])
-    order = laplacian_order(mesh, field.laplacian, field.ordering) if resolve_solver(field.solver) in FACTORING else None
-    fac = DirichletFactor(L, fixed, field.solver, order)
+    fac = DirichletFactor(L, fixed, field.solver, factor_order(mesh, field.laplacian, field.solver, field.ordering))
     freed: list[int] = []
     while True:
         raw = fac.solve_freed(vals, freed)

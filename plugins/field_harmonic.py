@@ -26,8 +26,8 @@ from skelframe.uniq import unique_ints
 
 from .extrema import free_extrema, is_strict_max, is_strict_min, sos_order, sos_rank
 from . import laplacian as _laplacian
-from .laplacian import (FACTORING, LAPLACIANS, ORDERINGS, SOLVERS, laplacian, laplacian_order, laplacian_source,
-                        recall_solution, resolve_solver, solve_dirichlet, uses_nested_dissection)
+from .laplacian import (LAPLACIANS, ORDERINGS, SOLVERS, factor_order, laplacian, laplacian_source, recall_solution,
+                        resolve_solver, solve_dirichlet, wants_order)
 
 __all__ = ["HarmonicField", "harmonic_field", "remove_free_extrema", "check_reachable"]
 
@@ -473,13 +473,12 @@ def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: 
     f = recall_solution(mesh, laplacian_kind, solver, fixed, values, ordering)
     reused = f is not None
     concrete = resolve_solver(solver)
-    uses_nd = concrete in FACTORING and uses_nested_dissection(mesh, ordering)
     if f is None:
-        order = laplacian_order(mesh, laplacian_kind, ordering) if uses_nd else None
-        f = solve_dirichlet(L, fixed, values, solver=solver, order=order)
+        f = solve_dirichlet(L, fixed, values, solver=solver,
+                            order=factor_order(mesh, laplacian_kind, solver, ordering))
     t2 = time.perf_counter()
     info = {"laplacian": laplacian_kind, "laplacian_source": laplacian_source(mesh, laplacian_kind),
-            "solver": concrete, "ordering": _ordering_used(concrete, uses_nd),
+            "solver": concrete, "ordering": _ordering_used(concrete, wants_order(mesh, solver, ordering)),
             "seconds_laplacian": round(t1 - t0, 6), "seconds_solve": round(t2 - t1, 6),
             "solve_reused": reused}
     if repair:
@@ -524,10 +523,7 @@ class HarmonicField(FieldSolver):
     def prepare(self, mesh):
         """Build the Laplacian of big meshes in a background thread (:func:`laplacian.prefetch`),
         and the elimination order when the solver factors and the ordering asks for one."""
-        if self.laplacian not in LAPLACIANS or self.ordering not in ORDERINGS or self.solver not in SOLVERS:
-            return                       # validate() reports it
-        factors = resolve_solver(self.solver) in FACTORING
-        _laplacian.prefetch(mesh, self.laplacian, self.ordering if factors else None)
+        _laplacian.prefetch(mesh, self.laplacian, self.solver, self.ordering)   # bad values: validate() reports
 
     def release(self, mesh):
         """Drop what :meth:`prepare` started for ``mesh``."""

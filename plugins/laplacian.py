@@ -27,7 +27,8 @@ from skelframe.errors import ConfigError, StageError
 __all__ = ["LAPLACIANS", "SOLVERS", "laplacian", "laplacian_source", "cotangent_laplacian",
            "intrinsic_laplacian", "solve_dirichlet", "cholespy_available", "cholmod_available", "resolve_solver",
            "factorize", "free_block_lower", "DirichletFactor", "remember_solution", "recall_solution",
-           "laplacian_order", "uses_nested_dissection", "prefetch", "discard", "ORDERINGS"]
+           "laplacian_order", "uses_nested_dissection", "wants_order", "factor_order", "prefetch",
+           "discard", "ORDERINGS"]
 
 LAPLACIANS = ("intrinsic", "cotangent")
 #: ``auto`` is CHOLMOD's supernodal Cholesky when the optional package cvxopt is installed
@@ -120,17 +121,24 @@ def intrinsic_laplacian(vertices: np.ndarray, faces: np.ndarray,
     return _intrinsic_with_source(vertices, faces, mollify_factor)[0]
 
 
-def _intrinsic_with_source(vertices, faces, mollify_factor: float = 1e-5):
+def _numpy_intrinsic(vertices, faces, mollify_factor: float = 1e-5):
+    """skelframe's own intrinsic Laplacian, or None where it declines (not manifold, too many
+    flips): the construction both the caller's thread and :func:`prefetch`'s thread run."""
     from .intrinsic_delaunay import FlipLimitError, intrinsic_delaunay_laplacian
 
+    try:
+        return intrinsic_delaunay_laplacian(np.asarray(vertices, dtype=np.float64),
+                                            np.asarray(faces, dtype=np.int64), mollify_factor=mollify_factor)
+    except FlipLimitError:
+        return None
+
+
+def _intrinsic_with_source(vertices, faces, mollify_factor: float = 1e-5):
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     if f.size == 0:   # robust-laplacian would fail with a C++ assertion
         raise ValueError(f"intrinsic Laplacian: the mesh has no faces (faces {f.shape})")
-    try:
-        L = intrinsic_delaunay_laplacian(v, f, mollify_factor=mollify_factor)
-    except FlipLimitError:
-        L = None
+    L = _numpy_intrinsic(v, f, mollify_factor)
     if L is not None:
         return L, "skelframe"
     import robust_laplacian
@@ -160,7 +168,7 @@ def laplacian_source(mesh, kind: str = "intrinsic") -> str:
     return _cached(mesh, kind)[1]
 
 
-def prefetch(mesh, kind: str = "intrinsic", ordering: str = "auto") -> None:
+def prefetch(mesh, kind: str = "intrinsic", solver: str = "auto", ordering: str = "auto") -> None:
     """Start building ``laplacian(mesh, kind)`` in a background thread; return at once.
 
     The pipeline calls this (through :meth:`FieldSolver.prepare`) before its other mesh-only
@@ -178,15 +186,15 @@ def prefetch(mesh, kind: str = "intrinsic", ordering: str = "auto") -> None:
     mesh : skelframe.artifacts.Mesh
         Meshes with fewer than :data:`PREFETCH_FACES` faces are left alone.
     kind : {"intrinsic", "cotangent"}
-    ordering : one of :data:`ORDERINGS`, or None
-        When it asks for nested dissection (:func:`laplacian_order`), the thread computes
-        that order too; None (a solver that does not factor) computes no order.
+    solver, ordering : see :data:`SOLVERS`, :data:`ORDERINGS`
+        When they ask for a nested-dissection order (:func:`factor_order`), the thread
+        computes it too. Unknown values start nothing (the stage's validation reports them).
     """
-    if kind not in LAPLACIANS or mesh.n_faces < PREFETCH_FACES:
+    if kind not in LAPLACIANS or solver not in SOLVERS or ordering not in ORDERINGS:
         return
-    if ordering is not None and ordering not in ORDERINGS:
+    if mesh.n_faces < PREFETCH_FACES:
         return
-    with_order = ordering is not None and uses_nested_dissection(mesh, ordering)
+    with_order = wants_order(mesh, solver, ordering)
     with _LOCK:
         if kind in _CACHE.get(mesh, {}) or kind in _PENDING.get(mesh, {}):
             return
@@ -196,10 +204,7 @@ def prefetch(mesh, kind: str = "intrinsic", ordering: str = "auto") -> None:
         def build():
             try:
                 if kind == "intrinsic":
-                    from .intrinsic_delaunay import intrinsic_delaunay_laplacian
-
-                    L = intrinsic_delaunay_laplacian(np.asarray(vertices, dtype=np.float64),
-                                                     np.asarray(faces, dtype=np.int64), mollify_factor=1e-5)
+                    L = _numpy_intrinsic(vertices, faces)
                     if L is not None:
                         box["value"] = (L, "skelframe")
                 else:
@@ -220,6 +225,18 @@ def uses_nested_dissection(mesh, ordering: str) -> bool:
     if ordering not in ORDERINGS:
         raise ConfigError(f"ordering must be one of {', '.join(ORDERINGS)}, got {ordering!r}")
     return ordering == "nested-dissection" or (ordering == "auto" and mesh.n_faces >= ORDER_FACES)
+
+
+def wants_order(mesh, solver: str, ordering: str) -> bool:
+    """Whether ``solver`` factors and ``ordering`` gives it skelframe's nested dissection on
+    ``mesh``."""
+    return resolve_solver(solver) in FACTORING and uses_nested_dissection(mesh, ordering)
+
+
+def factor_order(mesh, kind: str, solver: str, ordering: str) -> np.ndarray | None:
+    """The elimination order to hand ``solver`` for ``laplacian(mesh, kind)``: the
+    nested-dissection order when :func:`wants_order`, else None (the solver orders)."""
+    return laplacian_order(mesh, kind, ordering) if wants_order(mesh, solver, ordering) else None
 
 
 def laplacian_order(mesh, kind: str = "intrinsic", ordering: str = "auto") -> np.ndarray | None:
