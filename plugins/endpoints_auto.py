@@ -280,8 +280,8 @@ def _verify_candidates(mesh, head, d, kept, kp, rejected, field=None):
         raw = fac.solve_freed(vals, freed)
         alive = np.array([i for i in range(1, len(fixed)) if i not in freed], dtype=np.int64)
         cons = fixed[np.concatenate([[0], alive])]
-        f, _ = remove_free_extrema(mesh.adjacency, raw, cons)
-        bad = ~is_strict_max(mesh.adjacency, f, fixed[alive])
+        f, rank, _ = remove_free_extrema(mesh.adjacency, raw, cons)
+        bad = ~is_strict_max(mesh.adjacency, f, fixed[alive], rank=rank)
         if not bad.any():
             break
         # drop the least persistent failure only: removing one tip of a limb

@@ -24,7 +24,7 @@ from skelframe.errors import ConfigError, StageError
 from skelframe.stages import FieldSolver
 from skelframe.uniq import unique_ints
 
-from .extrema import free_extrema, is_strict_max, is_strict_min, sos_order, sos_rank
+from .extrema import free_extrema, is_strict_max, is_strict_min, sos_rank
 from . import laplacian as _laplacian
 from .laplacian import (LAPLACIANS, ORDERINGS, SOLVERS, factor_order, laplacian, laplacian_source, recall_solution,
                         resolve_solver, solve_dirichlet, wants_order)
@@ -112,45 +112,6 @@ def _st_order(nbrs: dict, s, t) -> list:
     return out
 
 
-def _untie(g: np.ndarray, seeds: np.ndarray, span: float) -> int:
-    """Spread exactly equal values apart (in place), keeping every other comparison.
-
-    Runs of equal values (symmetric meshes give them) would leave no floating-point room to
-    order a repaired region between two neighbours. Free members of a run of value ``c``
-    move to ``c + j * delta`` (by vertex id), ``delta`` below a billionth of the range and
-    below the gap to the next value; constrained vertices keep ``c``. Returns the count changed.
-    """
-    # the sorted values do not depend on how ties are ordered: a plain sort says whether
-    # there is any run at all (the usual answer is no)
-    gs = np.sort(g)
-    if not np.any(gs[1:] == gs[:-1]):
-        return 0
-    order = sos_order(g)                        # == np.lexsort((np.arange(len(g)), g))
-    gs = g[order]
-    same = np.flatnonzero(gs[1:] == gs[:-1])
-    is_seed = np.zeros(len(g), dtype=bool)
-    is_seed[seeds] = True
-    changed = 0
-    starts = same[np.r_[True, np.diff(same) > 1]]
-    for st in starts.tolist():
-        en = st
-        while en + 1 < len(gs) and gs[en + 1] == gs[st]:
-            en += 1
-        run = order[st:en + 1]
-        c = float(gs[st])
-        nxt = float(gs[en + 1]) if en + 1 < len(gs) else c + max(span, abs(c), 1.0)
-        free = [int(v) for v in run if not is_seed[v]]
-        if len(run) - len(free) == 0:
-            free = free[1:]                        # one member may keep c
-        delta = min((nxt - c) / (len(free) + 1), 1e-9 * (span if span > 0 else max(abs(c), 1.0)))
-        for j, v in enumerate(free, start=1):
-            x = c + j * delta
-            if c < x < nxt:
-                g[v] = x
-                changed += 1
-    return changed
-
-
 def _st_pass(A: sp.csr_matrix, g: np.ndarray, seeds: np.ndarray, up: bool, span: float,
              extrema: np.ndarray | None = None):
     """Remove every free minimum (``up=True``, values rise) or maximum (``up=False``), in place,
@@ -188,13 +149,14 @@ def _st_pass(A: sp.csr_matrix, g: np.ndarray, seeds: np.ndarray, up: bool, span:
         outside = sorted({u for v in region for u in indices[indptr[v]:indptr[v + 1]].tolist()
                           if u not in rset}, key=key)
         p = outside[0]
-        # outside neighbours with exactly p's value (ties of constrained values) cannot be
-        # separated from p in floating point: they join p as the source side
+        # outside neighbours with exactly p's value join p as the source side (none when the
+        # values are ranks, as remove_free_extrema passes them)
         base = {u for u in outside if g[u] == g[p]}
         rest = [u for u in outside if u not in base]
         if not rest:
             raise StageError(f"harmonic: the {len(region)} vertices around vertex {region[0]} are "
-                             f"enclosed by equal values: the constrained values cannot all be equal")
+                             f"cut off by vertex {p} alone: the edge graph is not 2-connected there "
+                             f"(a pinched, non-manifold vertex?); repair the mesh first")
         nxt = rest[0]
         T = -1                                        # the virtual sink
         nbrs = {T: [p], p: [T]}
@@ -343,30 +305,8 @@ def _is_st(seq: list, nbrs: dict) -> bool:
     return True
 
 
-def _extrema_update(A: sp.csr_matrix, f: np.ndarray, g: np.ndarray, seeds: np.ndarray,
-                    f_mins: np.ndarray, f_maxs: np.ndarray):
-    """Free minima and maxima of ``g``, given those of ``f`` (what :func:`free_extrema` of
-    ``g`` returns). Whether a vertex is an extremum depends only on its value and its
-    neighbours', so only the vertices that changed and their neighbours are looked at again
-    (all vertices when many changed)."""
-    n = len(g)
-    changed = np.flatnonzero(g != f)            # NaN counts as changed: looked at again
-    if len(changed) == 0:
-        return f_mins, f_maxs
-    if len(changed) > max(64, n // 100):
-        return free_extrema(A, g, seeds)
-    near = unique_ints(np.concatenate([changed, A[changed].indices.astype(np.int64)]))
-    near = near[~np.isin(near, seeds)]
-    out = []
-    for old, test in ((f_mins, is_strict_min), (f_maxs, is_strict_max)):
-        keep = old[~np.isin(old, near)]
-        new = near[test(A, g, near)] if len(near) else near
-        out.append(np.sort(np.concatenate([keep, new])))
-    return out[0], out[1]
-
-
 def remove_free_extrema(adjacency: sp.spmatrix, values: np.ndarray, constrained: np.ndarray):
-    """Make every free vertex have a lower and a higher neighbour, changing values minimally.
+    """Make every free vertex have a lower and a higher neighbour, reordering minimally.
 
     Parameters
     ----------
@@ -380,64 +320,109 @@ def remove_free_extrema(adjacency: sp.spmatrix, values: np.ndarray, constrained:
     Returns
     -------
     g : (n,) float64
-        Repaired values, equal to ``values`` on ``constrained``.
+        Repaired values, equal to ``values`` on ``constrained`` and on every vertex the
+        repair did not move; non-decreasing along ``rank``.
+    rank : (n,) int64
+        The repaired order (a permutation of ``0 .. n-1``): in it, no free vertex is a
+        local extremum. Where ``g`` ties, ``rank`` says which vertex comes first.
     report : dict
         ``extrema_before`` (free minima / maxima of the input), ``filled`` / ``carved``
-        (vertices changed by each pass), ``regions`` (stuck regions carved), ``touched``
+        (vertices moved by each pass), ``regions`` (stuck regions reordered), ``touched``
         (vertices whose value changed) and ``max_change`` (largest absolute change divided
         by the value range).
 
     Notes
     -----
-    Three sweeps, none iterated, so termination is immediate (each is O(n log n) plus the
-    size of the regions it reorders):
+    The repair is symbolic, as simulation of simplicity is: it works on the ``(value, id)``
+    order of the vertices, not on their floating-point values, so it cannot run out of
+    room between two values one ulp apart (solved fields have such near-ties). Two sweeps,
+    none iterated, on the ranks (integers, so every gap holds any region):
 
-    0. :func:`_untie` spreads exactly equal values apart (order kept, change < 1e-9 range).
-    1. *fill*, :func:`_st_pass` upward: every free minimum goes, values only rise, to just
+    1. *fill*, :func:`_st_pass` upward: every free minimum goes, vertices only rise, to just
        above the pass of their pit (the least rise that empties it, as depression filling);
        no maximum is created.
-    2. *carve*, the mirror: every free maximum goes, values only fall; no minimum is created.
+    2. *carve*, the mirror, on the ranks after the fill: every free maximum goes, vertices
+       only fall; no minimum is created.
 
     Flooding order alone is not enough: an epsilon fill leaves a maximum at the last vertex it
     floods, the mirrored epsilon carve a minimum, and alternating them (Tierny & Pascucci
     2012) cycles on a constant field. Ordering each moved region by an st-numbering is what
-    makes one pass in each direction sufficient. The result is checked; a failure raises
-    :class:`StageError` (only a non-2-connected edge graph, e.g. a pinched non-manifold
-    vertex, or values closer than floating point can order, can cause one).
+    makes one pass in each direction sufficient. The moved vertices then get values
+    interpolated between the unmoved vertices before and after them in the new order
+    (equal values where floating point has no room between those two: the order decides).
+    The result is checked; a failure raises :class:`StageError` (only a non-2-connected
+    edge graph, e.g. a pinched non-manifold vertex, can cause one).
     """
     A = adjacency if isinstance(adjacency, sp.csr_matrix) else sp.csr_matrix(adjacency)
     f = np.asarray(values, dtype=np.float64)
-    g = f.copy()
+    n = len(f)
     seeds = unique_ints(np.asarray(constrained, dtype=np.int64).reshape(-1))
-    f_mins, f_maxs = free_extrema(A, f, seeds)
+    rank = sos_rank(f)
+    f_mins, f_maxs = free_extrema(A, f, seeds, rank=rank)
     before = {"minima": int(len(f_mins)), "maxima": int(len(f_maxs))}
-    filled = carved = regions = untied = 0
-    span = float(f.max() - f.min()) if len(f) else 0.0
+    filled = carved = regions = 0
+    g = f.copy()
+    span = float(f.max() - f.min()) if n else 0.0
     if len(f_mins) or len(f_maxs):
-        # each step gets the free extrema of g as it then is: those of f, recomputed only
-        # around the vertices that changed (an extremum depends on a vertex and its neighbours)
-        untied = _untie(g, seeds, span)
-        mins, maxs = _extrema_update(A, f, g, seeds, f_mins, f_maxs) if untied else (f_mins, f_maxs)
-        filled, r1 = _st_pass(A, g, seeds, True, span, extrema=mins)
+        h = rank.astype(np.float64)                 # exact integers: a gap of 1 between any two
+        filled, r1 = _st_pass(A, h, seeds, True, float(n), extrema=f_mins)
+        moved = h != rank
         if filled:
-            mins, maxs = _extrema_update(A, f, g, seeds, f_mins, f_maxs)
-        carved, r2 = _st_pass(A, g, seeds, False, span, extrema=maxs)
+            rank = sos_rank(h)                       # integers again: room for the carve
+            h = rank.astype(np.float64)
+            f_maxs = free_extrema(A, h, seeds, rank=rank)[1]
+        h_fill = h.copy()
+        carved, r2 = _st_pass(A, h, seeds, False, float(n), extrema=f_maxs)
+        moved |= h != h_fill
+        if carved:
+            rank = sos_rank(h)
         regions = r1 + r2
-        mins, maxs = _extrema_update(A, f, g, seeds, f_mins, f_maxs)
+        mins, maxs = free_extrema(A, h, seeds, rank=rank)
         if len(mins) or len(maxs):
             raise StageError(f"harmonic: {len(mins)} free minima and {len(maxs)} free maxima remain "
                              f"after the repair (please report this mesh)")
+        g = _values_along(f, rank, moved)
     diff = np.abs(g - f)
     report = {
         "extrema_before": before,
-        "untied": int(untied),
         "filled": int(filled),
         "carved": int(carved),
         "regions": int(regions),
         "touched": int(np.count_nonzero(diff)),
-        "max_change": float(diff.max() / span) if span > 0 and len(f) else 0.0,
+        "max_change": float(diff.max() / span) if span > 0 and n else 0.0,
     }
-    return g, report
+    return g, rank, report
+
+
+def _values_along(f: np.ndarray, rank: np.ndarray, moved: np.ndarray) -> np.ndarray:
+    """Values for the new order ``rank``: ``f`` where not ``moved``, else spread evenly between
+    the unmoved vertices just before and after in the order (non-decreasing along it).
+
+    The unmoved vertices keep their relative order through the repair, so their values are
+    already non-decreasing along ``rank``; IEEE rounding is monotone, so the interpolation
+    keeps that, and the clip keeps rounding inside the bracket.
+    """
+    n = len(f)
+    order = np.empty(n, dtype=np.int64)
+    order[rank] = np.arange(n)
+    fo = f[order]
+    mo = moved[order]
+    pos = np.arange(n)
+    keep = np.flatnonzero(~mo)
+    if len(keep) == 0:
+        return f.copy()
+    # nearest unmoved position before / after each position (itself when unmoved)
+    prev = np.maximum.accumulate(np.where(~mo, pos, -1))
+    nxt = np.minimum.accumulate(np.where(~mo, pos, n)[::-1])[::-1]
+    lo_pos = np.where(prev >= 0, prev, nxt)
+    hi_pos = np.where(nxt < n, nxt, prev)
+    lo, hi = fo[lo_pos], fo[hi_pos]
+    width = (hi_pos - lo_pos).astype(np.float64)
+    t = np.divide(pos - lo_pos, width, out=np.zeros(n), where=width > 0)
+    go = np.where(mo, np.clip(lo + (hi - lo) * t, lo, hi), fo)
+    g = np.empty(n, dtype=np.float64)
+    g[order] = go
+    return g
 
 
 def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: str = "intrinsic",
@@ -461,6 +446,9 @@ def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: 
     Returns
     -------
     f : (n,) float64
+    rank : (n,) int64
+        The order of the vertices the guarantee holds for (:func:`remove_free_extrema`;
+        the ``(value, id)`` order without the repair).
     info : dict
         Timings (``seconds_laplacian``, ``seconds_solve``, ``seconds_repair``), the repair
         report and the raw free-extremum counts.
@@ -482,14 +470,15 @@ def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: 
             "seconds_laplacian": round(t1 - t0, 6), "seconds_solve": round(t2 - t1, 6),
             "solve_reused": reused}
     if repair:
-        f, rep = remove_free_extrema(mesh.adjacency, f, fixed)
+        f, rank, rep = remove_free_extrema(mesh.adjacency, f, fixed)
         info["repair"] = rep
     else:
-        mins, maxs = free_extrema(mesh.adjacency, f, fixed)
+        rank = sos_rank(f)
+        mins, maxs = free_extrema(mesh.adjacency, f, fixed, rank=rank)
         info["repair"] = None
         info["free_extrema"] = {"minima": int(len(mins)), "maxima": int(len(maxs))}
     info["seconds_repair"] = round(time.perf_counter() - t2, 6)
-    return f, info
+    return f, rank, info
 
 
 def _ordering_used(solver: str, nested_dissection: bool) -> str:
@@ -543,15 +532,16 @@ class HarmonicField(FieldSolver):
             raise StageError("harmonic: the head and the endpoints must be distinct vertices")
         if not np.all(np.isfinite(vals)):
             raise StageError("harmonic: endpoint values must be finite")
-        f, info = harmonic_field(mesh, fixed, vals, self.laplacian, self.solver, ordering=self.ordering)
+        f, rank, info = harmonic_field(mesh, fixed, vals, self.laplacian, self.solver, ordering=self.ordering)
         A = mesh.adjacency
         # the leaves of the skeleton are the constrained vertices only if each is an extremum
         # of the expected kind; say which are not (the detector's problem, not the solver's)
-        head_ok = bool(is_strict_min(A, f, [endpoints.head])[0])
-        ep_ok = is_strict_max(A, f, endpoints.vertices) if len(endpoints.vertices) else np.zeros(0, bool)
+        head_ok = bool(is_strict_min(A, f, [endpoints.head], rank=rank)[0])
+        ep_ok = (is_strict_max(A, f, endpoints.vertices, rank=rank) if len(endpoints.vertices)
+                 else np.zeros(0, bool))
         info["head_is_min"] = head_ok
         info["endpoints_not_max"] = [int(v) for v in endpoints.vertices[~ep_ok]]
-        return ScalarField(f, name=self.name, params=self.get_params(), info=info)
+        return ScalarField(f, name=self.name, params=self.get_params(), info=info, rank=rank)
 
 
 @hookimpl

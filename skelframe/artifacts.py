@@ -242,33 +242,46 @@ class ScalarField:
         That stage's parameters, as ``get_params()`` returns them.
     info : dict
         Evidence worth reporting (solver used, extrema repaired, residual ...).
+    rank : (n,) int64, optional
+        The order of the vertices, a permutation of ``0 .. n-1`` along which ``values`` do
+        not decrease: a stage that orders vertices symbolically (where two values are too
+        close for floating point to tell apart) gives it. Default: ``(value, vertex id)``.
+
+    Every topological decision (extrema, the contour graph) compares :attr:`rank`, never
+    raw values, so the function is injective (simulation of simplicity).
     """
 
     values: np.ndarray
     name: str = ""
     params: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    rank: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         v = np.asarray(self.values, dtype=np.float64).reshape(-1)
         object.__setattr__(self, "values", _readonly(v))
+        n = len(v)
+        if self.rank is None:
+            order = np.lexsort((np.arange(n), v))
+            r = np.empty(n, dtype=np.int64)
+            r[order] = np.arange(n)
+        else:
+            r = np.asarray(self.rank, dtype=np.int64).reshape(-1)
+            if r.shape != (n,):
+                raise ValueError(f"rank has shape {r.shape}, expected ({n},)")
+            order = np.full(n, -1, dtype=np.int64)
+            if n and (r.min() < 0 or r.max() >= n):
+                raise ValueError("rank must be a permutation of 0 .. n-1")
+            order[r] = np.arange(n)
+            if np.any(order < 0):
+                raise ValueError("rank must be a permutation of 0 .. n-1")
+            if np.any(np.diff(v[order]) < 0):
+                raise ValueError("values must not decrease along rank")
+        object.__setattr__(self, "rank", _readonly(r))
+        object.__setattr__(self, "order", _readonly(order))
 
-    @cached_property
-    def order(self) -> np.ndarray:
-        """(n,) int64 vertex ids sorted by value, ties broken by vertex id.
-
-        This is the simulation of simplicity that makes the function injective: every
-        topological decision compares ``rank`` rather than raw values.
-        """
-        n = len(self.values)
-        return _readonly(np.lexsort((np.arange(n), self.values)))
-
-    @cached_property
-    def rank(self) -> np.ndarray:
-        """(n,) int64 position of each vertex in :attr:`order`."""
-        r = np.empty(len(self.values), dtype=np.int64)
-        r[self.order] = np.arange(len(self.values))
-        return _readonly(r)
+    #: (n,) int64 vertex ids sorted by :attr:`rank` (set in ``__post_init__``)
+    order: np.ndarray = field(init=False, repr=False, default=None)
 
 
 @dataclass(frozen=True, eq=False)

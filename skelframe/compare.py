@@ -235,7 +235,8 @@ def plan_variants(base: dict, fields: list[str] | None = None, vary: list[str] |
 # ---------------------------------------------------------------------------------------
 # figures of one run
 # ---------------------------------------------------------------------------------------
-def field_extrema(mesh: Mesh, values: np.ndarray, endpoints: Endpoints) -> dict:
+def field_extrema(mesh: Mesh, values: np.ndarray, endpoints: Endpoints,
+                  rank: np.ndarray | None = None) -> dict:
     """Strict local minima and maxima of a field on the mesh edge graph, ties by vertex id.
 
     Computed here rather than read from ``ScalarField.info`` so that every field, whatever
@@ -248,6 +249,8 @@ def field_extrema(mesh: Mesh, values: np.ndarray, endpoints: Endpoints) -> dict:
     values : (n,) float64
     endpoints : Endpoints
         ``free_*`` counts exclude the head and the extremities.
+    rank : (n,) int64, optional
+        The field's own order (``ScalarField.rank``); default ``(value, vertex id)``.
 
     Returns
     -------
@@ -256,8 +259,9 @@ def field_extrema(mesh: Mesh, values: np.ndarray, endpoints: Endpoints) -> dict:
     """
     x = np.asarray(values, dtype=np.float64).reshape(-1)
     n = len(x)
-    rank = np.empty(n, dtype=np.int64)
-    rank[np.lexsort((np.arange(n), x))] = np.arange(n)   # simulation of simplicity
+    if rank is None:
+        rank = np.empty(n, dtype=np.int64)
+        rank[np.lexsort((np.arange(n), x))] = np.arange(n)   # simulation of simplicity
     e = mesh.edges
     if len(e) == 0:
         return {"minima": 0, "maxima": 0, "free_minima": 0, "free_maxima": 0}
@@ -518,7 +522,7 @@ def _run_variant(var: Variant, run_mesh: Mesh, head: int, work_ids: list[int], r
         "joints": int(res.skeleton.n_joints),
         "template": res.skeleton.template,
         "timings": dict(res.timings),
-        "extrema": field_extrema(res.work_mesh, res.field.values, res.endpoints),
+        "extrema": field_extrema(res.work_mesh, res.field.values, res.endpoints, rank=res.field.rank),
         "endpoints": [int(v) for v in res.endpoints.vertices],
         # False would mean the snap to a repaired proxy moved an endpoint (see _input_ids_for)
         "endpoints_as_detected": [int(v) for v in res.endpoints.vertices] == list(work_ids),

@@ -62,6 +62,29 @@ def load_shared():
 
 
 @pytest.fixture(scope="session")
+def load_work(load_shared):
+    """``load(name) -> (mesh, head, row)``: the mesh the pipeline computes on and the head on it.
+
+    That is the dev mesh itself, or for a mesh of several parts (closed ones too: q_spider,
+    nbogie_octopus) the proxy its automatic repair builds, on which the field, the graph
+    and the skeleton are computed; the stage-level guarantees are stated for that mesh.
+    """
+    from skelframe.pipeline import Pipeline
+
+    cache = {}
+
+    def load(name):
+        mesh, row = load_shared(name)
+        if name not in cache:
+            res = Pipeline({"template": {"name": "none"}, "export": {"formats": ["json"]}}).run(mesh, row["head"])
+            cache[name] = (res.work_mesh, res.endpoints.head)
+        work, head = cache[name]
+        return work, head, row
+
+    return load
+
+
+@pytest.fixture(scope="session")
 def fox():
     from skelframe.meshio import load_mesh
 

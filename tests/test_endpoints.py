@@ -124,13 +124,13 @@ def test_auto_on_fox_is_plausible(fox):
 
 
 @pytest.mark.parametrize("name", CLOSED)
-def test_auto_endpoints_are_leaves_of_the_harmonic_field(load_shared, name):
-    mesh, row = load_shared(name)
-    ep = AutoEndpoints().run(mesh, row["head"])
+def test_auto_endpoints_are_leaves_of_the_harmonic_field(load_work, name):
+    mesh, head, _ = load_work(name)
+    ep = AutoEndpoints().run(mesh, head)
     assert len(ep.vertices) >= 2
-    f = HarmonicField().run(mesh, ep).values
-    assert is_strict_max(mesh.adjacency, f, ep.vertices).all()
-    assert is_strict_min(mesh.adjacency, f, [ep.head]).all()
+    fld = HarmonicField().run(mesh, ep)
+    assert is_strict_max(mesh.adjacency, fld.values, ep.vertices, rank=fld.rank).all()
+    assert is_strict_min(mesh.adjacency, fld.values, [ep.head], rank=fld.rank).all()
     assert np.all(ep.values > 0)
     json.dumps(ep.info, allow_nan=False)
 
@@ -151,4 +151,4 @@ def test_auto_endpoints_are_checked_with_the_configured_field(fox, field):
     info = res.field.info
     assert info["solve_reused"] is True
     assert all(info[k] == v for k, v in field.items())
-    assert is_strict_max(fox.adjacency, res.field.values, res.endpoints.vertices).all()
+    assert is_strict_max(fox.adjacency, res.field.values, res.endpoints.vertices, rank=res.field.rank).all()

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from conftest import CLOSED, icosphere
-from skelframe.artifacts import Endpoints, Mesh
+from skelframe.artifacts import Endpoints, Mesh, ScalarField
 from skelframe.errors import ConfigError, StageError
 from skelframe_plugins.endpoints_auto import AutoEndpoints
 from skelframe_plugins.extrema import free_extrema, is_strict_max, local_extrema
@@ -26,11 +26,11 @@ def _obtuse_sphere(seed=0):
 
 
 @pytest.mark.parametrize("name", CLOSED)
-def test_no_free_extremum_on_dev_meshes(load_shared, name):
-    mesh, row = load_shared(name)
-    ep = _endpoints(mesh, row["head"])
+def test_no_free_extremum_on_dev_meshes(load_work, name):
+    mesh, head, _ = load_work(name)
+    ep = _endpoints(mesh, head)
     fld = HarmonicField().run(mesh, ep)
-    mins, maxs = free_extrema(mesh.adjacency, fld.values, ep.all_vertices)
+    mins, maxs = free_extrema(mesh.adjacency, fld.values, ep.all_vertices, rank=fld.rank)
     assert (len(mins), len(maxs)) == (0, 0)
     np.testing.assert_array_equal(fld.values[ep.all_vertices], ep.all_values)
     rep = fld.info["repair"]
@@ -39,8 +39,8 @@ def test_no_free_extremum_on_dev_meshes(load_shared, name):
 
 def test_no_free_extremum_on_fox(fox):
     ep = _endpoints(fox, 148)
-    f = HarmonicField().run(fox, ep).values
-    assert [len(x) for x in free_extrema(fox.adjacency, f, ep.all_vertices)] == [0, 0]
+    fld = HarmonicField().run(fox, ep)
+    assert [len(x) for x in free_extrema(fox.adjacency, fld.values, ep.all_vertices, rank=fld.rank)] == [0, 0]
 
 
 @pytest.mark.parametrize("kind", ["cotangent", "intrinsic"])
@@ -49,13 +49,13 @@ def test_repair_on_obtuse_mesh(kind):
     x = mesh.vertices[:, 0]
     fixed = np.array([int(np.argmin(x)), int(np.argmax(x)), int(np.argmax(mesh.vertices[:, 1]))])
     vals = np.array([0.0, 12.0, 5.0])
-    raw, _ = harmonic_field(mesh, fixed, vals, kind, repair=False)
-    f, info = harmonic_field(mesh, fixed, vals, kind)
+    raw, _, _ = harmonic_field(mesh, fixed, vals, kind, repair=False)
+    f, rank, info = harmonic_field(mesh, fixed, vals, kind)
     if kind == "cotangent":
         # the case the repair exists for: negative weights leave free extrema in the raw solve
         assert sum(len(a) for a in free_extrema(mesh.adjacency, raw, fixed)) > 0
         assert info["repair"]["touched"] > 0
-    assert [len(a) for a in free_extrema(mesh.adjacency, f, fixed)] == [0, 0]
+    assert [len(a) for a in free_extrema(mesh.adjacency, f, fixed, rank=rank)] == [0, 0]
     np.testing.assert_array_equal(f[fixed], vals)
 
 
@@ -70,9 +70,9 @@ def test_repair_fills_a_wide_pit_and_carves_a_peak():
     f[peak] = 0.9
     fixed = np.array([int(np.argmin(z)), int(np.argmax(z))])
     assert sum(len(a) for a in free_extrema(mesh.adjacency, f, fixed)) > 0
-    g, rep = remove_free_extrema(mesh.adjacency, f, fixed)
-    assert [len(a) for a in free_extrema(mesh.adjacency, g, fixed)] == [0, 0]
-    assert rep["touched"] > near.sum() // 2 and rep["untied"] > 0     # the plateau ties
+    g, rank, rep = remove_free_extrema(mesh.adjacency, f, fixed)
+    assert [len(a) for a in free_extrema(mesh.adjacency, g, fixed, rank=rank)] == [0, 0]
+    assert rep["touched"] > near.sum() // 2
     # only the pit and the peak move: the fill raises, the carve lowers, nothing else changes
     moved = g != f
     assert not moved[~(near | peak)].any()
@@ -87,8 +87,8 @@ def test_repair_resolves_exact_ties():
     f = np.zeros(mesh.n_vertices)
     fixed = np.array([0, 3])
     f[3] = 1.0
-    g, _ = remove_free_extrema(mesh.adjacency, f, fixed)
-    assert [len(a) for a in free_extrema(mesh.adjacency, g, fixed)] == [0, 0]
+    g, rank, _ = remove_free_extrema(mesh.adjacency, f, fixed)
+    assert [len(a) for a in free_extrema(mesh.adjacency, g, fixed, rank=rank)] == [0, 0]
 
 
 def test_deterministic_bit_identical(fox):
@@ -105,7 +105,7 @@ def test_head_is_min_and_endpoints_are_max(fox):
     fld = HarmonicField().run(fox, ep)
     assert fld.info["head_is_min"] is True
     assert fld.info["endpoints_not_max"] == []
-    mins, _ = local_extrema(fox.adjacency, fld.values)
+    mins, _ = local_extrema(fox.adjacency, fld.values, rank=fld.rank)
     assert mins.tolist() == [148]
 
 
@@ -134,9 +134,9 @@ def test_params_round_trip_and_validation():
 def test_solvers_agree(fox, solver):
     ep = _endpoints(fox, 148)
     ref = HarmonicField(solver="auto").run(fox, ep).values
-    f = HarmonicField(solver=solver).run(fox, ep).values
-    np.testing.assert_allclose(f, ref, rtol=0, atol=1e-9 * ep.values.max())
-    assert is_strict_max(fox.adjacency, f, ep.vertices).all()
+    fld = HarmonicField(solver=solver).run(fox, ep)
+    np.testing.assert_allclose(fld.values, ref, rtol=0, atol=1e-9 * ep.values.max())
+    assert is_strict_max(fox.adjacency, fld.values, ep.vertices, rank=fld.rank).all()
 
 
 def test_field_is_harmonic_where_untouched(fox):
@@ -161,9 +161,10 @@ def test_repair_random_fields_with_ties(seed):
     fixed = rng.choice(n, size=2 + seed % 5, replace=False)
     f[fixed[0]], f[fixed[1]] = -1.0, 5.0            # constrained values not all equal
     assert sum(len(a) for a in free_extrema(mesh.adjacency, f, fixed)) > 0
-    g, rep = remove_free_extrema(mesh.adjacency, f, fixed)
-    assert [len(a) for a in free_extrema(mesh.adjacency, g, fixed)] == [0, 0]
+    g, rank, rep = remove_free_extrema(mesh.adjacency, f, fixed)
+    assert [len(a) for a in free_extrema(mesh.adjacency, g, fixed, rank=rank)] == [0, 0]
     np.testing.assert_array_equal(g[fixed], f[fixed])
+    assert np.all(np.diff(g[np.argsort(rank)]) >= 0)      # values follow the order
     assert rep["touched"] > 0
 
 
@@ -291,9 +292,40 @@ def test_local_stuck_search_equals_the_global_one(monkeypatch, seed):
         monkeypatch.setattr(fh, "_grow_stuck", lambda *a: None)
         np.testing.assert_array_equal(fh._stuck_vertices(A, f, fixed, up, None), local)
         monkeypatch.undo()
-    g_local, rep_local = remove_free_extrema(A, f, fixed)
+    g_local, r_local, rep_local = remove_free_extrema(A, f, fixed)
     monkeypatch.setattr(fh, "_grow_stuck", lambda *a: None)       # always the global search
-    monkeypatch.setattr(fh, "_extrema_update",                    # always a full recount
-                        lambda A, f, g, seeds, a, b: free_extrema(A, g, seeds))
-    g_global, rep_global = remove_free_extrema(A, f, fixed)
+    g_global, r_global, rep_global = remove_free_extrema(A, f, fixed)
     assert g_local.tobytes() == g_global.tobytes() and rep_local == rep_global
+    np.testing.assert_array_equal(r_local, r_global)
+
+
+def test_repair_orders_a_pit_whose_rim_is_one_ulp_wide():
+    # a pit whose pass and next rim vertex are adjacent floats: no float fits between them,
+    # so the repaired order must be symbolic (values tie, the rank decides), never a crash
+    v, faces = icosphere(3)
+    mesh = Mesh(v, faces)
+    x, y, z = mesh.vertices.T
+    f = z + 0.01 * np.sin(7 * x + 3 * y)
+    near = np.linalg.norm(mesh.vertices - [1, 0, 0], axis=1) < 0.3
+    A = mesh.adjacency
+    rim = np.setdiff1d(A[np.flatnonzero(near)].indices, np.flatnonzero(near))
+    c = 0.5
+    f[near] = c - 0.5
+    f[rim] = np.nextafter(c, np.inf)
+    f[rim[0]] = c                                   # the pass; every other rim vertex one ulp above
+    fixed = np.array([int(np.argmin(z)), int(np.argmax(z))])
+    g, rank, rep = remove_free_extrema(A, f, fixed)
+    assert [len(a) for a in free_extrema(A, g, fixed, rank=rank)] == [0, 0]
+    assert rep["filled"] >= near.sum()
+    order = np.argsort(rank)
+    assert np.all(np.diff(g[order]) >= 0)
+    np.testing.assert_array_equal(g[fixed], f[fixed])
+    fld = ScalarField(g, rank=rank)                 # the artifact takes the symbolic order
+    np.testing.assert_array_equal(fld.order, order)
+
+
+def test_scalar_field_refuses_an_order_its_values_contradict():
+    with pytest.raises(ValueError, match="must not decrease"):
+        ScalarField(np.array([0.0, 1.0, 2.0]), rank=np.array([0, 2, 1]))
+    with pytest.raises(ValueError, match="permutation"):
+        ScalarField(np.array([0.0, 1.0, 2.0]), rank=np.array([0, 0, 1]))

@@ -12,7 +12,12 @@ def test_leaves_are_exactly_the_endpoints(load_shared, name):
     res = Pipeline({"template": {"name": "none"}, "export": {"formats": ["json"]}}).run(mesh, row["head"])
     sk, ep = res.skeleton, res.endpoints
     assert len(ep.vertices) >= 2
-    want = {tuple(mesh.vertices[v]) for v in ep.all_vertices}
+    # the endpoints are vertices of the mesh the skeleton was computed on: the dev mesh, or
+    # the proxy the automatic repair made of a mesh of several parts
+    work = res.work_mesh
+    if mesh.components[0] > 1:
+        assert work is not mesh
+    want = {tuple(work.vertices[v]) for v in ep.all_vertices}
     got = {tuple(sk.joints[i]) for i in sk.leaves}
     if sk.parents[0] == -1 and sk.labels[0] == "head":
         got.add(tuple(sk.joints[0]))      # rooted at the head: the head is the root, not a leaf
