@@ -60,7 +60,7 @@ def make_mesh(name: str) -> tuple[Path, int]:
 def child(path: str, head: int, template: str, superlu: bool = False) -> None:
     if superlu:
         # what a plain `pip install skelframe` gets: solver "auto" without the cholmod extra
-        import skelframe_plugins.laplacian as lap
+        import skelframe_plugins.lib.laplacian as lap
 
         lap.cholmod_available = lambda: False
     t0 = time.perf_counter()

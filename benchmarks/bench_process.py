@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--export", default=None, help="formats for --export (default: the tool's default)")
     args = ap.parse_args(argv)
-    from skelframe_plugins.laplacian import resolve_solver
+    from skelframe_plugins.lib.laplacian import resolve_solver
 
     print(f"# {platform.node()}; {cpu_name()}; {os.cpu_count()} cores; Python {platform.python_version()}; "
           f"solver auto = {resolve_solver('auto')}; exports: {args.export or 'default'}")

@@ -2,7 +2,7 @@
 
     .venv/bin/python benchmarks/bench_solvers.py [--repeat 3] [mesh ...]
 
-Times each solver of ``skelframe_plugins.laplacian.solve_dirichlet`` (SuperLU with COLAMD,
+Times each solver of ``skelframe_plugins.lib.laplacian.solve_dirichlet`` (SuperLU with COLAMD,
 SuperLU with MMD on A+A^T in symmetric mode without pivoting, ``spsolve``, CHOLMOD through
 cvxopt and cholespy when installed; the factoring ones also in skelframe's nested-dissection
 order, columns ``+nd``, with the order's own time in ``order (s)``) on the intrinsic Laplacian of each mesh in
@@ -37,10 +37,10 @@ def best_of(fn, repeat: int) -> tuple[float, np.ndarray]:
 
 def main(argv=None) -> int:
     from skelframe.meshio import load_mesh
-    from skelframe_plugins.endpoints_auto import AutoEndpoints
-    from skelframe_plugins.laplacian import (FACTORING, cholespy_available, cholmod_available, intrinsic_laplacian,
+    from skelframe_plugins.endpoints.auto import AutoEndpoints
+    from skelframe_plugins.lib.laplacian import (FACTORING, cholespy_available, cholmod_available, intrinsic_laplacian,
                                              solve_dirichlet)
-    from skelframe_plugins.ordering import laplacian_edges, nested_dissection
+    from skelframe_plugins.lib.ordering import laplacian_edges, nested_dissection
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("meshes", nargs="*", default=["fox", "flamingo", "rignet_2982", "spot", "homer", "horse"])

@@ -31,10 +31,10 @@ def main() -> None:
     ap.add_argument("--img", default=str(ROOT / "docs" / "img"))
     ap.add_argument("--template", default="auto")
     a = ap.parse_args()
-    from skelframe.evaluation import evaluate, read_skeleton
+    from skelframe.tools.evaluation import evaluate, read_skeleton
     from skelframe.meshio import load_mesh
     from skelframe.pipeline import Pipeline
-    from skelframe.render import render_skeletons_compare
+    from skelframe.tools.render import render_skeletons_compare
 
     print("| model | template | joints (truth) | CD-J2J % | CD-J2B % | CD-B2B % | precision | recall | F1 | spine tilt (truth) | legs height (truth) |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")

@@ -34,7 +34,7 @@ def main() -> None:
     from skelframe.artifacts import Mesh
     from skelframe.meshio import load_mesh
     from skelframe.pipeline import Pipeline
-    from skelframe.render import render_skeleton
+    from skelframe.tools.render import render_skeleton
 
     IMG.mkdir(parents=True, exist_ok=True)
     size = (1200, 640)

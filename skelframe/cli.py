@@ -148,7 +148,7 @@ def _cmd_plugins(args) -> int:
 
 
 def _cmd_eval(args) -> int:
-    from .evaluation import evaluate_files, format_report
+    from .tools.evaluation import evaluate_files, format_report
 
     report = evaluate_files(args.pred, args.truth, args.mesh)
     if args.json:
@@ -160,7 +160,7 @@ def _cmd_eval(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from .compare import run_from_args
+    from .tools.compare import run_from_args
 
     return run_from_args(args)
 

@@ -12,7 +12,7 @@ import pytest
 from conftest import EXAMPLE_MESH, ROOT
 from skelframe import hookimpl
 from skelframe.cli import main
-from skelframe.compare import compare, parse_vary, plan_variants
+from skelframe.tools.compare import compare, parse_vary, plan_variants
 from skelframe.meshio import load_mesh
 from skelframe.registry import Registry
 from skelframe.stages import FieldSolver
@@ -98,7 +98,7 @@ def test_numbers_in_the_html_equal_the_runs_skeleton_json(fox_report):
 
 
 def test_truth_figures_match_skelframe_eval(fox_report):
-    from skelframe.evaluation import evaluate_files
+    from skelframe.tools.evaluation import evaluate_files
 
     text, data = report_data(fox_report)
     rows = row_cells(text)
@@ -197,7 +197,7 @@ def test_a_field_that_raises_is_reported_not_fatal(tmp_path):
 
 
 def test_a_failed_comparison_leaves_the_previous_report(tmp_path, monkeypatch):
-    import skelframe.compare as cmp
+    import skelframe.tools.compare as cmp
 
     mesh = load_mesh(EXAMPLE_MESH)
     base = {"template": {"name": "none"}}
@@ -218,7 +218,7 @@ def test_a_failed_comparison_leaves_the_previous_report(tmp_path, monkeypatch):
 
 def test_field_extrema_counts_ties_by_vertex_id():
     from skelframe.artifacts import Endpoints, Mesh
-    from skelframe.compare import field_extrema
+    from skelframe.tools.compare import field_extrema
 
     # a strip of 4 vertices in a row: 0 - 1 - 2 - 3 (two triangles)
     m = Mesh(np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0.0]]) + [[0, 0, 0], [0, 1e-3, 0], [0, 0, 0], [0, 1e-3, 0]],

@@ -31,13 +31,13 @@ def test_touching_knees_are_unglued_and_each_leg_keeps_its_side():
 
 def test_shared_contour_centres_change_nothing_and_are_reused(load_shared):
     # brainstem's repaired proxy has many loops: the σ search unglues 150+ graph variants
-    from skelframe_plugins import contacts
+    from skelframe_plugins.lib import contacts
 
     mesh, row = load_shared("brainstem")
     res = Pipeline({"template": {"name": "none"}, "export": {"formats": ["json"]}}).run(mesh, row["head"])
     work, values = res.work_mesh, res.field.values
-    from skelframe_plugins.graph_reeb import find_head_node
-    from skelframe_plugins.reeb_graph import reeb_graph
+    from skelframe_plugins.graph.reeb import find_head_node
+    from skelframe_plugins.lib.reeb_graph import reeb_graph
 
     G = reeb_graph(work.faces, values, res.field.rank)
     head = find_head_node(G, work, res.endpoints.head)

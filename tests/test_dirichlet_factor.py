@@ -4,8 +4,8 @@ import pytest
 import scipy.sparse as sp
 
 from skelframe.errors import ConfigError, StageError
-from skelframe_plugins import laplacian as lap
-from skelframe_plugins.laplacian import DirichletFactor, laplacian, recall_solution, remember_solution, solve_dirichlet
+from skelframe_plugins.lib import laplacian as lap
+from skelframe_plugins.lib.laplacian import DirichletFactor, laplacian, recall_solution, remember_solution, solve_dirichlet
 
 FACTORING = [pytest.param(s, marks=pytest.mark.skipif(s == "cholmod" and not lap.cholmod_available(),
                                                       reason="cvxopt (the cholmod extra) is not installed"))

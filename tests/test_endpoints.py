@@ -10,10 +10,10 @@ import pytest
 from conftest import CLOSED, icosphere
 from skelframe.artifacts import Mesh
 from skelframe.errors import ConfigError, StageError
-from skelframe_plugins.endpoints_auto import AutoEndpoints, max_persistence
-from skelframe_plugins.endpoints_manual import ManualEndpoints
-from skelframe_plugins.extrema import is_strict_max, is_strict_min
-from skelframe_plugins.field_harmonic import HarmonicField
+from skelframe_plugins.endpoints.auto import AutoEndpoints, max_persistence
+from skelframe_plugins.endpoints.manual import ManualEndpoints
+from skelframe_plugins.lib.extrema import is_strict_max, is_strict_min
+from skelframe_plugins.fields.harmonic import HarmonicField
 
 
 def test_manual_values_are_dijkstra_distances(fox):

@@ -1,4 +1,4 @@
-"""skelframe.evaluation: metrics on hand-made skeletons with known answers, and the real files."""
+"""skelframe.tools.evaluation: metrics on hand-made skeletons with known answers, and the real files."""
 from __future__ import annotations
 
 import json
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from skelframe import Mesh, Skeleton, SkelframeError
-from skelframe.evaluation import (
+from skelframe.tools.evaluation import (
     anatomy_parameters, chamfer_b2b, chamfer_j2b, chamfer_j2j, clean_skeleton, evaluate,
     evaluate_files, format_report, joint_prf, limb_groups, read_skeleton,
 )

@@ -12,9 +12,9 @@ import pytest
 from _builders import fox_skeleton, run_result
 from skelframe.artifacts import Skeleton
 from skelframe.errors import ConfigError
-from skelframe_plugins import export_bvh
-from skelframe_plugins.export_bvh import END_SITE_FRACTION, BvhExporter, bvh_names, end_site_offsets
-from skelframe_plugins.export_usd import convert_points
+from skelframe_plugins.exporters import bvh as export_bvh
+from skelframe_plugins.exporters.bvh import END_SITE_FRACTION, BvhExporter, bvh_names, end_site_offsets
+from skelframe_plugins.exporters.usd import convert_points
 
 
 NUMBER = re.compile(r"-?\d+(\.\d+)?")

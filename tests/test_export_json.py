@@ -1,4 +1,4 @@
-"""skeleton.json (plugins/export_json.py): the schema of docs/skeleton-json.md, read back with json."""
+"""skeleton.json (plugins/exporters/json.py): the schema of docs/skeleton-json.md, read back with json."""
 from __future__ import annotations
 
 import json
@@ -12,7 +12,7 @@ from conftest import icosphere
 from skelframe.artifacts import Mesh, Skeleton
 from skelframe.errors import ConfigError
 from skelframe.registry import get_registry
-from skelframe_plugins.export_json import SCHEMA, VERSION, JsonExporter, skeleton_document
+from skelframe_plugins.exporters.json import SCHEMA, VERSION, JsonExporter, skeleton_document
 
 TOP_LEVEL = {"schema", "version", "joints", "template", "config", "timings", "mesh", "endpoints",
              "graph", "field", "repair", "skeleton_info"}

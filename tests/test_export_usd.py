@@ -18,8 +18,10 @@ from _builders import chain_skeleton, fox_skeleton, run_result
 from conftest import icosphere
 from skelframe.artifacts import Mesh, Rig, Skeleton
 from skelframe.errors import ConfigError, StageError
-from skelframe_plugins import binding, export_usd
-from skelframe_plugins.export_usd import UsdExporter, convert_points
+from skelframe_plugins.lib import axes, binding
+from skelframe_plugins.exporters import usd as export_usd
+from skelframe_plugins.exporters.usd import UsdExporter
+from skelframe_plugins.lib.axes import convert_points
 
 
 @pytest.fixture(scope="module")
@@ -149,12 +151,12 @@ def test_scale_and_up_axis_convert_and_are_recorded(tmp_path, fox_result):
 def test_axis_conversion_is_a_proper_rotation():
     for src in "YZ":
         for dst in "YZ":
-            r = export_usd.axis_conversion(src, dst)
+            r = axes.axis_conversion(src, dst)
             np.testing.assert_allclose(r @ r.T, np.eye(3))
             assert np.linalg.det(r) == pytest.approx(1.0)
     up = {"Y": [0, 1, 0], "Z": [0, 0, 1]}
-    np.testing.assert_array_equal(export_usd.axis_conversion("Y", "Z") @ up["Y"], up["Z"])
-    np.testing.assert_array_equal(export_usd.axis_conversion("Z", "Y") @ up["Z"], up["Y"])
+    np.testing.assert_array_equal(axes.axis_conversion("Y", "Z") @ up["Y"], up["Z"])
+    np.testing.assert_array_equal(axes.axis_conversion("Z", "Y") @ up["Z"], up["Y"])
     p = np.random.default_rng(0).normal(size=(5, 3))
     np.testing.assert_array_equal(convert_points(p), p)
     np.testing.assert_allclose(convert_points(convert_points(p, 2.0, "Y", "Z"), 0.5, "Z", "Y"), p)
@@ -266,7 +268,7 @@ def test_validators_are_live(tmp_path):
     assert validation_errors(stage) != []
 
 
-# -- rigid binding (plugins/binding.py) -------------------------------------------------
+# -- rigid binding (plugins/lib/binding.py) -------------------------------------------------
 
 def test_point_segment_distance_matches_dense_sampling():
     rng = np.random.default_rng(7)
@@ -325,7 +327,7 @@ def test_blender_imports_the_armature(tmp_path, fox_result):
 def test_pipeline_export_is_all_or_nothing(tmp_path, fox_result, monkeypatch):
     """USD succeeds, BVH dies halfway: the output folder gets neither file, nor a staging dir."""
     from skelframe.pipeline import Pipeline
-    from skelframe_plugins import export_bvh
+    from skelframe_plugins.exporters import bvh as export_bvh
 
     # only export() is exercised, so build the pipeline without the other stages
     pipe = object.__new__(Pipeline)

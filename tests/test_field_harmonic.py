@@ -7,9 +7,10 @@ import pytest
 from conftest import CLOSED, icosphere
 from skelframe.artifacts import Endpoints, Mesh, ScalarField
 from skelframe.errors import ConfigError, StageError
-from skelframe_plugins.endpoints_auto import AutoEndpoints
-from skelframe_plugins.extrema import free_extrema, is_strict_max, local_extrema
-from skelframe_plugins.field_harmonic import HarmonicField, harmonic_field, remove_free_extrema
+from skelframe_plugins.endpoints.auto import AutoEndpoints
+from skelframe_plugins.lib.extrema import free_extrema, is_strict_max, local_extrema
+from skelframe_plugins.fields.harmonic import HarmonicField, harmonic_field
+from skelframe_plugins.lib.extrema_repair import remove_free_extrema
 
 
 def _endpoints(mesh, head):
@@ -141,7 +142,7 @@ def test_solvers_agree(fox, solver):
 
 def test_field_is_harmonic_where_untouched(fox):
     # the solve, not only the repair: free vertices satisfy L f = 0
-    from skelframe_plugins.laplacian import laplacian
+    from skelframe_plugins.lib.laplacian import laplacian
 
     ep = _endpoints(fox, 148)
     f = HarmonicField().run(fox, ep).values
@@ -227,7 +228,7 @@ def _random_values(rng, n, kind):
 
 @pytest.mark.parametrize("kind", ["generic", "ties", "nan", "constant"])
 def test_sos_rank_is_the_lexsort_rank(kind):
-    from skelframe_plugins.extrema import sos_order, sos_rank
+    from skelframe_plugins.lib.extrema import sos_order, sos_rank
 
     rng = np.random.default_rng(3)
     for n in [0, 1, 2, 7, 100, 5000]:
@@ -241,7 +242,7 @@ def test_sos_rank_is_the_lexsort_rank(kind):
 @pytest.mark.parametrize("density", [0.5, 2.0, 8.0])      # isolated, low-degree, all degree >= 4
 @pytest.mark.parametrize("kind", ["generic", "ties", "nan", "constant"])
 def test_extremum_helpers_match_their_definitions(density, kind):
-    from skelframe_plugins.extrema import is_strict_min, neighbour_rank_bounds, sos_rank
+    from skelframe_plugins.lib.extrema import is_strict_min, neighbour_rank_bounds, sos_rank
 
     rng = np.random.default_rng(int(density * 10) + len(kind))
     for _ in range(40):
@@ -273,7 +274,7 @@ def test_extremum_helpers_match_their_definitions(density, kind):
 def test_local_stuck_search_equals_the_global_one(monkeypatch, seed):
     # the stuck set grown from the free extrema is the one the breadth-first search from the
     # seeds finds, so the repair is the same either way (bit for bit)
-    import skelframe_plugins.field_harmonic as fh
+    import skelframe_plugins.lib.extrema_repair as fh
 
     v, faces = icosphere(3)
     mesh = Mesh(v, faces)

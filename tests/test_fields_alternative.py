@@ -8,10 +8,11 @@ from conftest import icosphere
 from skelframe.artifacts import Endpoints, Mesh
 from skelframe.errors import ConfigError, StageError
 from skelframe.registry import get_registry
-from skelframe_plugins.field_geodesic import GeodesicField, geodesic_distance
-from skelframe_plugins.field_geodesic_integral import (
+from skelframe_plugins.fields.geodesic import GeodesicField
+from skelframe_plugins.lib.geodesic import geodesic_distance
+from skelframe_plugins.fields.geodesic_integral import (
     GeodesicIntegralField, farthest_point_sources, geodesic_integral, vertex_areas)
-from skelframe_plugins.field_poisson import PoissonField
+from skelframe_plugins.fields.poisson import PoissonField
 
 REG = get_registry()
 NAMES = ["geodesic", "geodesic-integral", "poisson"]

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from skelframe.artifacts import Mesh
-from skelframe_plugins.graph_filter import (auto_threshold, contract_interior, multiresolution, prune_leaves,
+from skelframe_plugins.lib.graph_filter import (auto_threshold, contract_interior, multiresolution, prune_leaves,
                                            splice_node)
-from skelframe_plugins.symmetry import symmetry_axis
+from skelframe_plugins.lib.symmetry import symmetry_axis
 
 
 def graph(nodes: dict, arcs: list) -> nx.MultiGraph:

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from conftest import icosphere
-from skelframe_plugins.intrinsic_delaunay import (
+from skelframe_plugins.lib.intrinsic_delaunay import (
     DELAUNAY_EPS,
     intrinsic_delaunay_laplacian,
 )
-from skelframe_plugins.laplacian import cotangent_laplacian
+from skelframe_plugins.lib.laplacian import cotangent_laplacian
 
 
 def _reference(V, F):
@@ -199,7 +199,7 @@ def test_a_vertex_of_no_face_gets_a_unit_diagonal_like_the_reference():
 @pytest.mark.parametrize("closed", [True, False])
 def test_the_argsort_fallback_for_big_meshes_gives_the_same_matrix(monkeypatch, closed):
     # meshes of ~0.75M vertices and more do not fit the packed sort keys; force that path
-    import skelframe_plugins.intrinsic_delaunay as idl
+    import skelframe_plugins.lib.intrinsic_delaunay as idl
 
     V, F = _grid(30, 12, 3, jitter=0.4, torus=closed) if closed else _grid(24, 16, 1, stretch=0.15)
     packed = intrinsic_delaunay_laplacian(V, F)

@@ -4,7 +4,7 @@ import pytest
 
 from skelframe.artifacts import Mesh
 from skelframe.pipeline import Pipeline
-from skelframe_plugins import laplacian as lap
+from skelframe_plugins.lib import laplacian as lap
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""Nested-dissection ordering of the Laplacian (plugins/ordering.py) and its use by CHOLMOD."""
+"""Nested-dissection ordering of the Laplacian (plugins/lib/ordering.py) and its use by CHOLMOD."""
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -6,8 +6,8 @@ from scipy.sparse.linalg import splu
 
 from skelframe.artifacts import Mesh
 from skelframe.pipeline import Pipeline
-from skelframe_plugins import laplacian as lap
-from skelframe_plugins.ordering import laplacian_edges, morton_codes, nested_dissection
+from skelframe_plugins.lib import laplacian as lap
+from skelframe_plugins.lib.ordering import laplacian_edges, morton_codes, nested_dissection
 
 from conftest import icosphere
 

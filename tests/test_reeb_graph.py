@@ -2,10 +2,10 @@
 import networkx as nx
 import numpy as np
 import pytest
-import skelframe_plugins.reeb_graph as rg
+import skelframe_plugins.lib.reeb_graph as rg
 from _meshes import level_set_components, plate_with_holes, torus
 from conftest import icosphere
-from skelframe_plugins.reeb_graph import critical_vertices, reeb_graph
+from skelframe_plugins.lib.reeb_graph import critical_vertices, reeb_graph
 
 from skelframe.errors import StageError
 

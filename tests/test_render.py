@@ -1,4 +1,4 @@
-"""skelframe.render and the png exporter: files written, right size, not blank, deterministic.
+"""skelframe.tools.render and the png exporter: files written, right size, not blank, deterministic.
 
 The preview (``render_skeleton``, the ``png`` exporter) is drawn with Pillow and a numpy
 z-buffer; ``render_field`` and ``render_skeletons_compare`` with matplotlib.
@@ -16,8 +16,8 @@ from conftest import EXAMPLE_MESH, ROOT, icosphere
 from PIL import Image
 
 from skelframe import Mesh, Skeleton
-from skelframe.evaluation import read_skeleton
-from skelframe.render import (
+from skelframe.tools.evaluation import read_skeleton
+from skelframe.tools.render import (
     GROUP_COLOURS,
     render_field,
     render_skeleton,
@@ -160,7 +160,7 @@ def test_names_are_drawn_when_asked(tmp_path):
 
 def test_titles_are_never_clipped(tmp_path):
     """Narrow views with long titles: titles inside the picture, not over each other."""
-    from skelframe.render import _Sheet, _text_width
+    from skelframe.tools.render import _Sheet, _text_width
 
     mesh = Mesh(icosphere(2)[0] * [1.0, 3.0, 0.3], icosphere(2)[1])
     frames = view_frames(mesh, ("front", "side", "top"), up=[0.1, 1.0, 0.05])
@@ -241,7 +241,7 @@ def _brute_force(X, Y, Z, faces, w, h):
 
 def test_zbuffer_finds_the_nearest_face():
     """Random intersecting triangles: every pixel centre well inside a face gets the nearest."""
-    from skelframe.render import _zbuffer
+    from skelframe.tools.render import _zbuffer
 
     rng = np.random.default_rng(3)
     w, h = 90, 70
@@ -269,7 +269,7 @@ def _depth_of(face_ids, pixels, X, Y, Z, faces, w):
 @pytest.mark.parametrize("offset", [0.0, 0.25, 0.5])
 def test_zbuffer_is_watertight(offset):
     """A grid of triangles whose edges pass through pixel centres: no hole, no spill."""
-    from skelframe.render import _zbuffer
+    from skelframe.tools.render import _zbuffer
 
     n = 12
     gx, gy = np.meshgrid(np.arange(n + 1) * 3.0 + 1 + offset, np.arange(n + 1) * 2.0 + 1 + offset)
@@ -286,7 +286,7 @@ def test_zbuffer_is_watertight(offset):
 
 
 def test_back_faces_are_skipped_only_on_closed_oriented_meshes():
-    from skelframe.render import _face_cross, _outward_sides
+    from skelframe.tools.render import _face_cross, _outward_sides
 
     v, f = icosphere(2)
     out = _outward_sides(v, f, _face_cross(v, f))
@@ -304,7 +304,7 @@ def test_back_faces_are_skipped_only_on_closed_oriented_meshes():
 
 def test_back_faces_from_what_the_mesh_already_knows():
     """A stage's cached edge counts and components give the same sides as computing them."""
-    from skelframe.render import _face_cross, _outward_sides
+    from skelframe.tools.render import _face_cross, _outward_sides
 
     v, f = icosphere(2)
     for faces in (np.concatenate([f, f[:, ::-1] + len(v)]), f[1:]):
@@ -318,7 +318,7 @@ def test_back_faces_from_what_the_mesh_already_knows():
 
 def test_skipping_back_faces_changes_no_pixel(tmp_path):
     """A closed mesh drawn with and without back-face culling: the same picture."""
-    from skelframe import render
+    from skelframe.tools import render
 
     mesh = ellipsoid()
     v2, f2 = icosphere(2)
@@ -336,7 +336,7 @@ def test_skipping_back_faces_changes_no_pixel(tmp_path):
 
 
 def test_raster_mesh():
-    from skelframe.render import raster_mesh
+    from skelframe.tools.render import raster_mesh
 
     v, f = icosphere(3)
     frame = np.eye(3)[[0, 1, 2]] * [1, 1, 1]
@@ -404,7 +404,7 @@ def test_png_exporter(fox, tmp_path):
 
 CHILD = """
 import sys
-from skelframe.evaluation import read_skeleton
+from skelframe.tools.evaluation import read_skeleton
 from skelframe.meshio import load_mesh
 from skelframe.registry import get_registry
 
@@ -431,7 +431,7 @@ def test_png_exporter_does_not_import_matplotlib(fox, tmp_path):
 
 def test_culling_does_not_depend_on_what_the_mesh_has_cached(fox):
     # a face with a repeated vertex: the fresh and the cached paths once disagreed on culling
-    from skelframe.render import _face_cross, _outward_sides
+    from skelframe.tools.render import _face_cross, _outward_sides
 
     v = np.vstack([fox.vertices, fox.vertices[:1] + 1.0])
     f = np.vstack([fox.faces, [[0, 0, len(v) - 1]]])

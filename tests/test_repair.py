@@ -8,9 +8,9 @@ from skelframe.artifacts import Mesh
 from skelframe.errors import ConfigError, StageError
 from skelframe.registry import get_registry
 from skelframe.topology import mesh_report
-from skelframe_plugins.repair_clean import CleanRepair, orient_faces, weld_vertices
-from skelframe_plugins.repair_wrap import WrapRepair, auto_resolution
-from skelframe_plugins.voxel import closed_manifold_check, signed_volume
+from skelframe_plugins.repair.clean import CleanRepair, orient_faces, weld_vertices
+from skelframe_plugins.repair.wrap import WrapRepair, auto_resolution
+from skelframe_plugins.lib.voxel import closed_manifold_check, signed_volume
 
 
 def _sphere(subdiv=3, centre=(0.0, 0.0, 0.0), radius=1.0):

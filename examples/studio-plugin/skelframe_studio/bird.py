@@ -1,15 +1,15 @@
 """Template ``bird``: what a studio adds for its own anatomy.
 
 A bird is built like a biped whose front limbs are wings and whose neck is long. The
-template reuses skelframe's template toolkit (``skelframe_plugins.anatomy`` and
-``skelframe_plugins.limbs``): the embedded contour tree, the girdles found on the symmetry
+template reuses skelframe's template toolkit (``skelframe_plugins.toolkit.anatomy`` and
+``skelframe_plugins.toolkit.limbs``): the embedded contour tree, the girdles found on the symmetry
 axis (wings at the shoulders ``E``, legs at the pelvis ``B``), centre lines along any path,
 and the body's own frame for left and right.
 """
 from skelframe.stages import Template
-from skelframe_plugins.anatomy import SkeletonBuilder, body_frame, toward_surface
-from skelframe_plugins.body_graph import analyse_graph
-from skelframe_plugins.limbs import Trunk, add_chain, side_of_pair
+from skelframe_plugins.toolkit.anatomy import SkeletonBuilder, body_frame, toward_surface
+from skelframe_plugins.toolkit.body_graph import analyse_graph
+from skelframe_plugins.toolkit.limbs import Trunk, add_chain, side_of_pair
 
 
 class BirdTemplate(Template):

@@ -1,0 +1,2 @@
+"""Stages of kind ``embedder``: the filtered graph placed in space as joints.
+"""

@@ -1,0 +1,2 @@
+"""Stages of kind ``endpoints``: the head's Dirichlet value and the extremities.
+"""

@@ -1,0 +1,2 @@
+"""Stages of kind ``exporter``: the files a run writes.
+"""

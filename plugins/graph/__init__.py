@@ -1,0 +1,2 @@
+"""Stages of kind ``graph``: the contour (Reeb) graph of the field, filtered.
+"""

@@ -1,0 +1,2 @@
+"""Stages of kind ``repair``: turn a real-world mesh into one the field can be solved on.
+"""

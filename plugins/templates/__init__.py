@@ -1,0 +1,2 @@
+"""Stages of kind ``template``: anatomy templates that name and place the joints.
+"""

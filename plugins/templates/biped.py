@@ -1,0 +1,196 @@
+"""Template ``biped``: the paper's quadruped reasoning applied to bipeds (section 4.2).
+
+In the body's own frame (up = pelvis to shoulders, forward = where the feet point, left =
+up × forward):
+
+* ``hips``: the pelvis node pushed ``back`` of the way toward the back; ``spine_01..`` on the
+  line pelvis → shoulders at ``spine_fractions``, pushed back likewise (the spine lies
+  against the back, section 1.1); ``chest`` at the shoulder node, pushed back.
+* ``neck`` and ``head`` at fractions of the line shoulders → head tip, ``head_end`` at the tip.
+* arms: ``shoulder`` (clavicle) halfway from the chest to the arm, ``upper_arm`` where the arm
+  leaves the trunk, ``forearm`` (elbow) at the sharpest bend of the arm's middle part (or
+  ``elbow_fraction`` if the arm is straight), ``hand`` (wrist) at the bend near the end,
+  ``hand_end`` at the finger tips.
+* legs: ``thigh`` above the point where the leg leaves the trunk (the hip joint is higher than
+  the crotch), ``shin`` (knee) at the sharpest bend of the leg's middle, ``foot`` (ankle) at
+  the bend near the end, ``toe`` at the tip.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from skelframe import hookimpl
+from skelframe.stages import Template
+
+from skelframe_plugins.toolkit.anatomy import SkeletonBuilder, bend_fraction, body_frame, detection_evidence, toward_surface
+from skelframe_plugins.toolkit.body_graph import analyse_graph
+from skelframe_plugins.toolkit.limbs import Trunk, add_extras, line_from, side_of_pair
+from skelframe_plugins.toolkit.params import check_fractions, is_number
+from skelframe_plugins.toolkit.head_neck import head_and_neck
+
+
+def facing(tr: Trunk, up: np.ndarray, mesh) -> tuple[np.ndarray, str]:
+    """Forward direction of a biped: where its feet point.
+
+    The axis is horizontal and across the line between the shoulders; its sign comes from the
+    feet: a foot reaches further in front of the ankle (the toes) than behind it (the heel), so
+    the centroid of the mesh's low vertices around each ankle (where the leg's centre line comes
+    down to the foot's height) lies in front of it. When no foot is found, the legs' ends
+    decide. Measured: right for Homer and brainstem (the artist's toes), wrong for the TOSCA
+    gorilla, which is caught mid-stride with one foot far behind.
+    """
+    up = up / np.linalg.norm(up)
+    V = np.asarray(mesh.vertices)
+    h = V @ up
+    floor, height = float(h.min()), float(np.ptp(h)) or 1.0
+
+    def flat(p):
+        return p - np.outer(p @ up, up) if p.ndim == 2 else p - (p @ up) * up
+
+    lateral = flat(tr.front[0].points[0] - tr.front[1].points[0])
+    axis = np.cross(lateral, up)
+    if np.linalg.norm(axis) == 0:
+        return np.cross(up, [1.0, 0, 0]), "undetermined"
+    axis /= np.linalg.norm(axis)
+    def ankle(ln):
+        """Where the leg comes down to the foot: its first point below the foot's height."""
+        below = np.flatnonzero(ln.points @ up < floor + 0.07 * height)
+        return ln.points[below[0]] if len(below) else ln.at(0.85)
+
+    ankles = [ankle(ln) for ln in tr.hind]
+    dist = np.stack([np.linalg.norm(flat(V) - flat(a), axis=1) for a in ankles])
+    low = h < floor + 0.06 * height
+    feet = 0.0
+    for k, ln in enumerate(tr.hind):
+        # this leg's foot: low, nearer this ankle than the other one, within 15% of the height
+        near = low & (dist[k] <= dist.min(axis=0)) & (dist[k] < 0.15 * height)
+        if near.sum() >= 3:
+            feet += float((V[near].mean(axis=0) - ankles[k]) @ axis)
+    if abs(feet) > 1e-3 * max(ln.total for ln in tr.hind):
+        return np.sign(feet) * axis, "feet"
+    ends = float(sum((ln.points[-1] - a) @ axis for ln, a in zip(tr.hind, ankles)))
+    return (np.sign(ends) or 1.0) * axis, "leg ends (no foot found)"
+
+
+class BipedTemplate(Template):
+    """Biped: spine toward the back, clavicles, hips, elbows and knees at the bends, hands, feet.
+
+    Parameters
+    ----------
+    back : float
+        How far the pelvis and spine move from the contour centre toward the back.
+    spine_fractions : list of float
+        Where the spine joints sit on the line pelvis → shoulders.
+    neck_fraction, head_fraction : float or "auto"
+        Where ``neck`` and ``head`` sit on the line shoulders → head tip; ``"auto"``: the head
+        at the narrowest contour (the neck's top), the neck halfway to it. The fixed
+        defaults scored better against the artist's rig in ../shared/data.
+    elbow_fraction, knee_fraction : float
+        Fallback positions along a straight arm or leg.
+    end_joints : bool
+        Add ``hand_end`` leaves at the finger tips.
+    head_end : bool
+        Add a ``head_end`` leaf at the top of the head (artists' rigs often stop at ``head``).
+    extras : {"none", "chains"}
+        What to do with extremities no slot takes (ears, a trunk, extra limbs): leave them out
+        (the artists' rigs in ../shared/data have no ear joints), or give each a chain of two
+        joints (``ear_l``, ``ear_end_l``, ``appendage_01`` ...).
+    symmetry_tolerance : float
+        As for the embedder.
+    """
+
+    name = "biped"
+
+    def __init__(self, back=0.3, spine_fractions=(0.33, 0.67), neck_fraction=0.3,
+                 head_fraction=0.6, elbow_fraction=0.45, knee_fraction=0.5, end_joints=False, head_end=False,
+                 extras="none", symmetry_tolerance=0.4):
+        self.back = back
+        self.end_joints = end_joints
+        self.head_end = head_end
+        self.extras = extras
+        self.spine_fractions = spine_fractions
+        self.neck_fraction = neck_fraction
+        self.head_fraction = head_fraction
+        self.elbow_fraction = elbow_fraction
+        self.knee_fraction = knee_fraction
+        self.symmetry_tolerance = symmetry_tolerance
+
+    def validate(self):
+        self._check(is_number(self.back, 0, 1), "back", "a number in [0, 1]")
+        check_fractions(self, "spine_fractions")
+        for p in ("neck_fraction", "head_fraction"):
+            v = getattr(self, p)
+            self._check(v == "auto" or is_number(v, 0, 1, True, True), p, '"auto" or a number in (0, 1)')
+        for p in ("elbow_fraction", "knee_fraction"):
+            self._check(is_number(getattr(self, p), 0, 1, True, True), p, "a number in (0, 1)")
+        self._check(isinstance(self.end_joints, bool), "end_joints", "true or false")
+        self._check(isinstance(self.head_end, bool), "head_end", "true or false")
+        self._check(self.extras in ("none", "chains"), "extras", '"none" or "chains"')
+        self._check(is_number(self.symmetry_tolerance, 0, 2), "symmetry_tolerance", "a number in [0, 2]")
+
+    @classmethod
+    def match(cls, mesh, field, graph, skeleton):
+        body = analyse_graph(mesh, field, graph)
+        ev = detection_evidence(body)
+        if "dot_hips" not in ev:
+            return 0.0, ev
+        return 1.0 - min(ev["dot_hips"], ev["dot_shoulders"]), ev
+
+    def run(self, mesh, field, graph, skeleton):
+        body = analyse_graph(mesh, field, graph, self.symmetry_tolerance)
+        tr = Trunk(body, "biped")
+        up = body.pos[tr.E.node] - body.pos[tr.B.node]
+        fwd, facing_from = facing(tr, up, mesh)
+        fr = body_frame(up, fwd)
+        sk = SkeletonBuilder()
+        sp = tr.spine
+        hips = sk.add("hips", toward_surface(body, sp, 0, -fr.forward, self.back), None)
+        parent = hips
+        for k, x in enumerate(self.spine_fractions):
+            parent = sk.add(f"spine_{k + 1:02d}", toward_surface(body, sp, sp.index_at(x), -fr.forward, self.back), parent)
+        chest_p = toward_surface(body, sp, len(sp.points) - 1, -fr.forward, self.back)
+        chest = sk.add("chest", chest_p, parent)
+        hf, nf = head_and_neck(tr.neck, self.head_fraction, self.neck_fraction)
+        neck = sk.add("neck", tr.neck.at(nf), chest)
+        head = sk.add("head", tr.neck.at(hf), neck)
+        if self.head_end:
+            sk.add("head_end", tr.neck.points[-1], head)
+
+        used = set()
+        hips_p = sk.joints[hips]
+        for ln, w, sd in zip(tr.front, tr.E.limbs, side_of_pair(tr.front, body.pos[tr.E.node], fr)):
+            used.add((tr.E.node, w))
+            root = ln.points[0]
+            j = sk.add(f"shoulder_{sd}", chest_p + 0.5 * (root - chest_p), chest)
+            j = sk.add(f"upper_arm_{sd}", root, j)
+            el = bend_fraction(ln, 0.3, 0.65, self.elbow_fraction)
+            j = sk.add(f"forearm_{sd}", ln.at(el), j)
+            j = sk.add(f"hand_{sd}", ln.at(bend_fraction(ln, max(el + 0.2, 0.7), 0.92, 0.82)), j)
+            if self.end_joints:
+                sk.add(f"hand_end_{sd}", ln.points[-1], j)
+        for ln, w, sd in zip(tr.hind, tr.B.limbs, side_of_pair(tr.hind, body.pos[tr.B.node], fr)):
+            used.add((tr.B.node, w))
+            root = ln.points[0]
+            rise = float((hips_p - root) @ fr.up) * fr.up
+            thigh_p = root + 0.6 * rise
+            j = sk.add(f"thigh_{sd}", thigh_p, hips)
+            # the whole leg from the hip joint; the ankle first (where the foot turns forward),
+            # then the knee: at a clear bend between them, else halfway (armour and clothes
+            # make small wiggles that are no knee)
+            leg = line_from(thigh_p, ln)
+            an = bend_fraction(leg, 0.75, 0.95, 0.88)
+            kn = bend_fraction(leg, 0.35 * an, 0.65 * an, self.knee_fraction * an, min_angle_deg=30.0)
+            j = sk.add(f"shin_{sd}", leg.at(kn), j)
+            j = sk.add(f"foot_{sd}", leg.at(an), j)
+            sk.add(f"toe_{sd}", ln.points[-1], j)
+        extras = (add_extras(sk, body, tr, fr, {tr.E.node: chest, tr.B.node: hips}, used)
+                  if self.extras == "chains" else [])
+        info = {"template": "biped", "frame": {"up": fr.up.round(4).tolist(), "forward": fr.forward.round(4).tolist(),
+                                               "left": fr.left.round(4).tolist(), "forward_from": facing_from},
+                "evidence": detection_evidence(body), "extras": extras}
+        return sk.build("biped", info)
+
+
+@hookimpl
+def register_templates(register):
+    register(BipedTemplate)

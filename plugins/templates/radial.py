@@ -1,0 +1,114 @@
+"""Template ``radial``: a body and one chain per arm, for creatures like an octopus.
+
+The symmetry search reports a class of more than two like branches at one node (section 3.2:
+an invariance by rotation of angle 2π/#U); that node is the ``body``, the arms are the class's
+branches, the head is the rest of the axis. Arms are numbered from the longest, turning
+counter-clockwise seen from the head, so names are stable across runs.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from skelframe import hookimpl
+from skelframe.errors import StageError
+from skelframe.stages import Template
+
+from skelframe_plugins.toolkit.anatomy import SkeletonBuilder, detection_evidence, limb_line, sample_path
+from skelframe_plugins.toolkit.body_graph import analyse_graph
+from skelframe_plugins.toolkit.params import is_int, is_number
+
+
+def radial_class(body):
+    """(node, members) of the largest symmetry class of more than two branches, or None."""
+    best = None
+    for s in body.sym["steps"]:
+        for c in s.get("classes", []):
+            if len(c) > 2 and (best is None or len(c) > len(best[1])):
+                best = (s["node"], c)
+    return best
+
+
+class RadialTemplate(Template):
+    """Radial symmetry (an octopus): a body joint, the head, one chain of joints per arm.
+
+    Parameters
+    ----------
+    arm_joints : int
+        Joints per arm (evenly spaced along its centre line, the last near the tip).
+    head_joints : int
+        Joints between the body and the head tip.
+    symmetry_tolerance : float
+        As for the embedder.
+    """
+
+    name = "radial"
+
+    def __init__(self, arm_joints=4, head_joints=1, symmetry_tolerance=0.4):
+        self.arm_joints = arm_joints
+        self.head_joints = head_joints
+        self.symmetry_tolerance = symmetry_tolerance
+
+    def validate(self):
+        for p, lo in (("arm_joints", 1), ("head_joints", 0)):
+            self._check(is_int(getattr(self, p), lo, 20), p, f"an integer {lo}-20")
+        self._check(is_number(self.symmetry_tolerance, 0, 2), "symmetry_tolerance", "a number in [0, 2]")
+
+    @classmethod
+    def match(cls, mesh, field, graph, skeleton):
+        body = analyse_graph(mesh, field, graph)
+        ev = detection_evidence(body)
+        rc = radial_class(body)
+        ev["radial_class"] = len(rc[1]) if rc else 0
+        # more than two like limbs around one node, and not a biped/quadruped's two girdles
+        return (1.0 if rc and ev.get("girdles", 0) < 2 else 0.0), ev
+
+    def run(self, mesh, field, graph, skeleton):
+        body = analyse_graph(mesh, field, graph, self.symmetry_tolerance)
+        rc = radial_class(body)
+        if rc is None:
+            raise StageError("radial template: no symmetry class of more than two branches "
+                             "(try --template none or biped/quadruped)")
+        node, arms = rc
+        centre = body.pos[node]
+        ax = body.axis
+        head_line = sample_path(body, list(reversed(ax[:ax.index(node) + 1])))
+        up = head_line.points[-1] - centre
+        up = up / (np.linalg.norm(up) + 1e-300)
+        lines = {w: limb_line(body, node, w) for w in arms}
+        # stable order: start at the longest arm, turn counter-clockwise seen from the head
+        ref = max(arms, key=lambda w: (lines[w].total, -w))
+        e1 = lines[ref].at(0.5) - centre
+        e1 = e1 - (e1 @ up) * up
+        e1 /= np.linalg.norm(e1) + 1e-300
+        e2 = np.cross(up, e1)
+
+        def angle(w):
+            if w == ref:
+                # exactly 0: computed, it is +-1e-16 and could wrap to 2 pi, renaming every arm
+                return 0.0
+            d = lines[w].at(0.5) - centre
+            return float(np.arctan2(d @ e2, d @ e1)) % (2 * np.pi)
+
+        order = sorted(arms, key=lambda w: (angle(w), w))
+        sk = SkeletonBuilder()
+        root = sk.add("body", centre, None)
+        parent = root
+        for k in range(self.head_joints):
+            parent = sk.add(f"head_{k + 1:02d}" if self.head_joints > 1 else "head",
+                            head_line.at((k + 1) / (self.head_joints + 1)), parent)
+        sk.add("head_end", head_line.points[-1], parent)
+        for a, w in enumerate(order):
+            ln = lines[w]
+            parent = root
+            for k in range(self.arm_joints):
+                fr = 0.05 + 0.9 * k / max(self.arm_joints - 1, 1)
+                parent = sk.add(f"arm_{a + 1:02d}_{k + 1:02d}", ln.at(fr), parent, label=f"arm_{a + 1:02d}")
+        info = {"template": "radial", "arms": len(order), "evidence": detection_evidence(body),
+                "frame": {"up": up.round(4).tolist(), "forward": e1.round(4).tolist(),
+                          "left": e2.round(4).tolist()}}
+        return sk.build("radial", info)
+
+
+@hookimpl
+def register_templates(register):
+    register(RadialTemplate)

@@ -1,0 +1,192 @@
+"""The embedded contour tree that the embedder and the anatomy templates share.
+
+:func:`analyse_graph` unglues touching parts, cuts the loops that remain, runs the symmetry search from the head and places every
+node and virtual node at its contour centre (paper sections 3.1 to 3.3). Templates then walk
+the same structure: the axis from the head, the branches off it, and centre lines sampled
+along any path of arcs.
+"""
+from __future__ import annotations
+
+import weakref
+from dataclasses import dataclass, field
+
+import networkx as nx
+import numpy as np
+
+from skelframe.errors import StageError
+
+from skelframe_plugins.lib.contacts import unglue_contacts
+from skelframe_plugins.lib.contours import arc_centres, contour_centre
+from skelframe_plugins.lib.graph_filter import break_loops
+from skelframe_plugins.lib.symmetry import symmetry_axis
+
+__all__ = ["BodyGraph", "analyse_graph", "arc_end_level"]
+
+
+def arc_end_level(e: dict, node) -> float:
+    """The value at which arc ``e`` meets ``node``."""
+    return e["f_lo"] if e["lo"] == node else e["f_hi"]
+
+
+@dataclass
+class BodyGraph:
+    """A contour tree rooted at the head, embedded.
+
+    Attributes
+    ----------
+    G : networkx.MultiGraph
+        The filtered graph with its loops cut (a tree; arc attributes as in ContourGraph).
+    T : networkx.Graph
+        The same tree without arc attributes.
+    head : node
+    axis : list of nodes
+        The symmetry axis from the head (Algorithm 1).
+    pos : dict node -> (3,) float64
+        Where each node is embedded.
+    virtual : dict (node, neighbour) -> (3,) float64
+        The virtual node of ``node`` on its arc toward ``neighbour``, for every interior node.
+    sym : dict
+        The symmetry search's evidence (class sizes per step, radial size).
+    cut : list
+        Arcs removed to cut the loops that ungluing left.
+    contacts : list
+        Join nodes unglued (touching parts), see :mod:`skelframe_plugins.lib.contacts`.
+    """
+
+    mesh: object
+    values: np.ndarray
+    G: nx.MultiGraph
+    T: nx.Graph
+    head: object
+    axis: list
+    pos: dict
+    virtual: dict
+    sym: dict
+    cut: list = field(default_factory=list)
+    contacts: list = field(default_factory=list)
+
+    @property
+    def f(self) -> dict:
+        return {u: d["f"] for u, d in self.G.nodes(data=True)}
+
+    def arc(self, u, w) -> dict:
+        """Attributes of the arc between neighbours ``u`` and ``w``."""
+        (k, e), = ((k, e) for k, e in self.G[u][w].items())
+        return e
+
+    def is_leaf(self, u) -> bool:
+        return self.T.degree(u) <= 1
+
+    def interior_axis(self) -> list:
+        return [u for u in self.axis if not self.is_leaf(u)]
+
+    def branches(self, u) -> list:
+        """Neighbours of an axis node that are off the axis."""
+        on = set(self.axis)
+        i = self.axis.index(u)
+        axis_nbrs = {self.axis[j] for j in (i - 1, i + 1) if 0 <= j < len(self.axis)}
+        return sorted(w for w in self.T.neighbors(u) if w not in axis_nbrs or w not in on)
+
+    def farthest_leaf_path(self, u, w) -> list:
+        """Path from ``u`` through ``w`` to the leaf of that branch reaching furthest in f."""
+        f = self.f
+        path = [u, w]
+        prev, cur = u, w
+        while True:
+            nxt = [x for x in self.T.neighbors(cur) if x != prev]
+            if not nxt:
+                return path
+            ext = {}
+            for x in nxt:
+                sub = nx.node_connected_component(self.T.subgraph(set(self.T) - {cur}), x)
+                ext[x] = max(abs(f[y] - f[u]) for y in sub)
+            x = max(nxt, key=lambda y: (ext[y], -y))
+            path.append(x)
+            prev, cur = cur, x
+
+    def centre_line(self, path: list, samples_per_arc: int = 24, from_virtual=True) -> np.ndarray:
+        """Contour centres along a path of nodes, end points included.
+
+        Returns
+        -------
+        (q, 3) float64
+            From the first node (or its virtual node toward the path) to the last node.
+        """
+        pts = []
+        for a, b in zip(path[:-1], path[1:]):
+            e = self.arc(a, b)
+            fa, fb = arc_end_level(e, a), arc_end_level(e, b)
+            start = self.virtual.get((a, b), self.pos[a]) if (from_virtual or pts) else self.pos[a]
+            pts.append(np.asarray(start))
+            ts = np.linspace(fa, fb, samples_per_arc + 2)[1:-1]
+            cs, _ = arc_centres(self.mesh, self.values, e, ts)
+            pts.extend(c for c in cs if not np.isnan(c[0]))
+            end = self.virtual.get((b, a), self.pos[b])
+            pts.append(np.asarray(end))
+        out = [pts[0]]
+        for p in pts[1:]:
+            if np.linalg.norm(p - out[-1]) > 0:
+                out.append(p)
+        return np.array(out)
+
+
+def _virtual(mesh, values, e, node, fallback) -> np.ndarray:
+    c, _ = contour_centre(mesh.vertices, mesh.faces, values, e["tris"], e["span"], arc_end_level(e, node))
+    return fallback.copy() if c is None else c
+
+
+_ANALYSES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def analyse_graph(mesh, field, cg, symmetry_tolerance: float = 0.4) -> BodyGraph:
+    """Cut loops, find the symmetry axis, embed nodes and virtual nodes (sections 3.1-3.3).
+
+    The result is computed once per (graph, mesh, field, tolerance) and shared: the embedder
+    and every template's ``match`` and ``run`` ask for the same analysis. Treat it as
+    read-only.
+    """
+    key = (id(mesh), id(field), float(symmetry_tolerance))
+    per_graph = _ANALYSES.setdefault(cg, {})
+    if key not in per_graph:
+        per_graph[key] = _analyse(mesh, field, cg, symmetry_tolerance)
+    return per_graph[key]
+
+
+def _analyse(mesh, field, cg, symmetry_tolerance: float) -> BodyGraph:
+    values = field.values
+    G = cg.graph.copy()
+    head = cg.head_node
+    contacts = unglue_contacts(G, mesh, values, protected={head})
+    cut = break_loops(G, [])
+    if head not in G:
+        raise StageError("embedder: the graph has no head node")
+    G = G.subgraph(nx.node_connected_component(G, head)).copy()
+    f = {u: d["f"] for u, d in G.nodes(data=True)}
+    T = nx.Graph()
+    T.add_nodes_from(G.nodes)
+    T.add_edges_from((u, v) for u, v in G.edges())
+    sym = symmetry_axis(T, head, f, symmetry_tolerance)
+    axis = sym["nodes"]
+    on_axis = set(axis)
+    axis_arcs = {frozenset((axis[i], axis[i + 1])) for i in range(len(axis) - 1)}
+    pos: dict = {}
+    virtual: dict = {}
+    for u in G.nodes:
+        vpos = mesh.vertices[G.nodes[u]["vertex"]]
+        if T.degree(u) <= 1:
+            pos[u] = vpos.copy()
+            continue
+        vs = {}
+        for w in T.neighbors(u):
+            (e,) = G[u][w].values()
+            vs[w] = _virtual(mesh, values, e, u, vpos)
+        virtual.update({(u, w): p for w, p in vs.items()})
+        if u in on_axis:
+            ax = [w for w in vs if frozenset((u, w)) in axis_arcs]
+            # section 3.3: the axis virtual node with the smaller f (nearer the head)
+            w0 = min(ax, key=lambda w: (arc_end_level(next(iter(G[u][w].values())), u), w))
+            pos[u] = vs[w0]
+        else:
+            pos[u] = np.mean(np.stack(list(vs.values())), axis=0)
+    return BodyGraph(mesh=mesh, values=values, G=G, T=T, head=head, axis=axis, pos=pos,
+                     virtual=virtual, sym=sym, cut=cut, contacts=contacts)
