@@ -6,7 +6,7 @@ import numpy as np
 from .artifacts import Mesh
 from .errors import SkelframeError
 
-__all__ = ["resolve_vertex", "resolve_vertices", "MAX_SNAP_FRACTION"]
+__all__ = ["resolve_vertex", "resolve_vertices", "nearest_vertex", "MAX_SNAP_FRACTION"]
 
 #: a point further than this fraction of the bounding-box diagonal from every vertex is refused
 MAX_SNAP_FRACTION = 0.05
@@ -55,3 +55,8 @@ def resolve_vertices(mesh: Mesh, spec: str, what: str = "endpoint") -> list[int]
     if not items:
         raise SkelframeError(f"--endpoints got an empty list: {spec!r}")
     return [resolve_vertex(mesh, x, what) for x in items]
+
+
+def nearest_vertex(mesh: Mesh, point) -> int:
+    """The id of the vertex of ``mesh`` nearest to ``point`` ((3,) float; ties: lowest id)."""
+    return int(np.argmin(np.linalg.norm(mesh.vertices - np.asarray(point, dtype=np.float64), axis=1)))

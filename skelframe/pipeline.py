@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import copy
+import inspect
 import os
 import tempfile
 import time
@@ -13,15 +14,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from .artifacts import ContourGraph, Endpoints, Mesh, Rig, ScalarField, Skeleton
 from .atomic import publish_dir
 from .config import DEFAULT_CONFIG, STAGE_TABLES, merge
+from .context import RunContext
 from .meshio import check_mesh
 from .errors import ConfigError, SkelframeError, StageError
 from .progress import Progress
 from .registry import Registry, get_registry
+from .picking import nearest_vertex
 from .topology import mesh_report
 
 __all__ = ["Pipeline", "RunResult"]
@@ -95,7 +96,12 @@ class Pipeline:
             name = table.pop("name", None)
             if name is None:
                 raise ConfigError(f"config: [{kind}] needs a name")
-            if name in ("auto", "none") and kind in ("repair", "template"):
+            if name == "auto" and kind == "template":
+                # each candidate decides (match) and runs with its own configured parameters:
+                # [template] name = "auto" plus optional [template.biped] ... sub-tables
+                self._stages[kind] = name
+                self._candidates = self._template_candidates(table)
+            elif name in ("auto", "none") and kind in ("repair", "template"):
                 if table:
                     raise ConfigError(f"config: [{kind}] name = {name!r} takes no parameters, got {', '.join(table)}")
                 self._stages[kind] = name
@@ -108,6 +114,15 @@ class Pipeline:
                               f"it takes formats and one sub-table per exporter")
         self._exporters = {fmt: self.registry.create("exporter", fmt, self.config["export"].get(fmt, {}))
                            for fmt in self.export_formats}
+
+    def _template_candidates(self, tables: dict) -> dict:
+        """The templates ``auto`` chooses from, built with their sub-tables' parameters."""
+        names = self.registry.names("template")
+        for key, value in tables.items():
+            if key not in names or not isinstance(value, dict):
+                raise ConfigError(f"config: [template] name = \"auto\" takes one sub-table per template "
+                                  f"({', '.join(names)}), got {key!r}")
+        return {n: self.registry.create("template", n, tables.get(n, {})) for n in names}
 
     # -- running ------------------------------------------------------------------------
     def run(self, mesh: Mesh, head: int, progress: Progress | None = None,
@@ -142,63 +157,13 @@ class Pipeline:
             timings[kind] = round(time.perf_counter() - t0, 6)
             return out
 
-        # repair
-        repair = self._stages["repair"]
-        fs = self._stages["field"]
-        if repair in ("auto", "none"):
-            # most meshes need no repair: let the field stage start on this one now, in the
-            # background, while the mesh report and the endpoints run (a repaired mesh is a
-            # new object, so a start made here for nothing changes no result)
-            fs.prepare(mesh)
-        if repair == "auto":
-            repair = self._auto_repair(mesh)
-        if repair == "none":
-            work, report = mesh, {"stage": "none", "input": mesh_report(mesh)}
-            progress.count += 1
-            ran["repair"] = {"name": "none"}
-        else:
-            work, report = timed("repair", f"repair {repair.name}", lambda: repair.run(mesh))
-            ran["repair"] = {"name": repair.name, **repair.get_params()}
-        info["repair"] = report
-        if work is not mesh:
-            fs.release(mesh)
-            fs.prepare(work)
-        whead = int(head) if work is mesh else _nearest_vertex(work, mesh.vertices[int(head)])
-
-        ep_stage = self._stages["endpoints"]
-        for v in getattr(ep_stage, "vertices", None) or ():
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= int(v) < mesh.n_vertices:
-                raise SkelframeError(f"endpoint vertex {v!r} is out of range (the mesh has {mesh.n_vertices} vertices)")
-        if work is not mesh and getattr(ep_stage, "vertices", None):
-            ep_stage = type(ep_stage)(**{**ep_stage.get_params(),
-                                          "vertices": [_nearest_vertex(work, mesh.vertices[int(v)]) for v in ep_stage.vertices]})
-        run_ep = getattr(ep_stage, "for_field", lambda _f: ep_stage)(self._stages["field"])
-        endpoints = timed("endpoints", f"endpoints {ep_stage.name}", lambda: run_ep.run(work, whead))
-        ran["endpoints"] = {"name": ep_stage.name, **self._stages["endpoints"].get_params()}
-
-        fld = timed("field", f"field {fs.name}", lambda: fs.run(work, endpoints))
-        ran["field"] = {"name": fs.name, **fs.get_params()}
-
-        gb = self._stages["graph"]
-        graph = timed("graph", f"graph {gb.name}", lambda: gb.run(work, fld, endpoints))
-        ran["graph"] = {"name": gb.name, **gb.get_params()}
-        info["graph"] = graph.info
-
-        em = self._stages["embedder"]
-        raw = timed("embedder", f"embedder {em.name}", lambda: em.run(work, fld, graph))
-        ran["embedder"] = {"name": em.name, **em.get_params()}
-
-        tp = self._stages["template"]
-        if tp == "auto":
-            tp, decision = self._auto_template(work, fld, graph, raw)
-            info["template"] = decision
-        if tp == "none":
-            skel = raw
-            progress.count += 1
-            ran["template"] = {"name": "none"}
-        else:
-            skel = timed("template", f"template {tp.name}", lambda: tp.run(work, fld, graph, raw))
-            ran["template"] = {"name": tp.name, **tp.get_params()}
+        # one context per run: the derived data the stages share lives and dies with it
+        context = RunContext(stages=self._stages)
+        try:
+            skel, work, endpoints, fld, graph, raw = self._run_stages(
+                mesh, int(head), context, timed, progress, ran, info)
+        finally:
+            context.close()
         if not isinstance(skel, Skeleton) or skel.n_joints == 0:
             raise StageError("the pipeline produced no joint")
         ran["export"] = {"formats": list(self.export_formats),
@@ -207,34 +172,93 @@ class Pipeline:
         return RunResult(mesh=mesh, work_mesh=work, endpoints=endpoints, field=fld, graph=graph,
                          raw_skeleton=raw, skeleton=skel, config=ran, timings=timings, info=info)
 
-    def _auto_repair(self, mesh: Mesh):
-        """No repair for a closed connected manifold; else ``auto`` picks from what is registered."""
-        rep = mesh_report(mesh)
-        if rep["closed_manifold"] and rep["components"] == 1:
-            if rep["unreferenced_vertices"] == 0 and rep["degenerate_faces"] == 0:
-                return "none"
-            # a closed surface with loose vertices or zero-area faces only needs cleaning
-            if "clean" in self.registry.names("repair"):
-                return self.registry.create("repair", "clean")
-        names = self.registry.names("repair")
-        for choice in ("wrap", "clean"):
-            if choice in names:
-                return self.registry.create("repair", choice)
-        return "none"
+    def _run_stages(self, mesh: Mesh, head: int, context: RunContext, timed, progress, ran, info):
+        """The stages of :meth:`run` in order, sharing ``context``; returns what they made."""
+        repair = self._stages["repair"]
+        fs = self._stages["field"]
+        ep_stage = self._stages["endpoints"]
+        ep_stage.check_mesh(mesh)            # a vertex the input does not have: before any work
+        if repair in ("auto", "none"):
+            # most meshes need no repair: let the field stage start on this one now, in the
+            # background, while the mesh report and the endpoints run (a repaired mesh is a
+            # new object, so a start made here for nothing changes no result)
+            _call(fs.prepare, mesh, context=context)
+        if repair == "auto":
+            repair = self._auto_repair(mesh, context)
+        if repair == "none":
+            work, report = mesh, {"stage": "none", "input": mesh_report(mesh, context.store(mesh))}
+            progress.count += 1
+            ran["repair"] = {"name": "none"}
+        else:
+            work, report = timed("repair", f"repair {repair.name}", lambda: _call(repair.run, mesh, context=context))
+            ran["repair"] = {"name": repair.name, **repair.get_params()}
+        info["repair"] = report
+        if work is not mesh:
+            context.forget(mesh)             # lets go of a background build started on the input
+            fs.release(mesh)
+            _call(fs.prepare, work, context=context)
+        whead = head if work is mesh else nearest_vertex(work, mesh.vertices[head])
 
-    def _auto_template(self, mesh, fld, graph, raw):
+        run_ep = ep_stage.for_mesh(mesh, work)
+        endpoints = timed("endpoints", f"endpoints {ep_stage.name}", lambda: _call(run_ep.run, work, whead, context=context))
+        ran["endpoints"] = {"name": ep_stage.name, **self._stages["endpoints"].get_params()}
+
+        fld = timed("field", f"field {fs.name}", lambda: _call(fs.run, work, endpoints, context=context))
+        ran["field"] = {"name": fs.name, **fs.get_params()}
+
+        gb = self._stages["graph"]
+        graph = timed("graph", f"graph {gb.name}", lambda: _call(gb.run, work, fld, endpoints, context=context))
+        ran["graph"] = {"name": gb.name, **gb.get_params()}
+        info["graph"] = graph.info
+
+        em = self._stages["embedder"]
+        raw = timed("embedder", f"embedder {em.name}", lambda: _call(em.run, work, fld, graph, context=context))
+        ran["embedder"] = {"name": em.name, **em.get_params()}
+
+        tp = self._stages["template"]
+        if tp == "auto":
+            tp, decision = self._auto_template(work, fld, graph, raw, context)
+            info["template"] = decision
+        if tp == "none":
+            skel = raw
+            progress.count += 1
+            ran["template"] = {"name": "none"}
+        else:
+            skel = timed("template", f"template {tp.name}", lambda: _call(tp.run, work, fld, graph, raw, context=context))
+            ran["template"] = {"name": tp.name, **tp.get_params()}
+        return skel, work, endpoints, fld, graph, raw
+
+    def _auto_repair(self, mesh: Mesh, context: RunContext):
+        """No repair for a closed connected manifold with nothing to clean; else the registered
+        repair stage that suits the mesh best (:meth:`RepairStage.suits`; ties: by name)."""
+        rep = mesh_report(mesh, context.store(mesh))
+        if (rep["closed_manifold"] and rep["components"] == 1 and rep["unreferenced_vertices"] == 0
+                and rep["degenerate_faces"] == 0):
+            return "none"
+        best, best_score = "none", 0.0
+        for name in sorted(self.registry.names("repair")):
+            stage = self.registry.create("repair", name)
+            score = float(stage.suits(rep))
+            if score > best_score:
+                best, best_score = stage, score
+        return best
+
+    def _auto_template(self, mesh, fld, graph, raw, context: RunContext):
+        """Every registered template scores the run (its ``match``, on the instance that would
+        run, with its configured parameters); the highest positive score wins."""
         scores = {}
         best, best_score = "none", 0.0
         for info in self.registry.infos("template"):
+            stage = self._candidates[info.name]
             try:
-                score, evidence = info.cls.match(mesh, fld, graph, raw)
+                score, evidence = _call(stage.match, mesh, fld, graph, raw, context=context)
             except SkelframeError as exc:
                 score, evidence = 0.0, {"error": str(exc)}
             scores[info.name] = {"score": round(float(score), 4), **evidence}
             if score > best_score:
-                best, best_score = info.name, float(score)
-        decision = {"chosen": best, "candidates": scores}
-        return (best if best == "none" else self.registry.create("template", best)), decision
+                best, best_score = stage, float(score)
+        decision = {"chosen": best if best == "none" else best.name, "candidates": scores}
+        return best, decision
 
     # -- exporting ----------------------------------------------------------------------
     def _resolve_formats(self, formats) -> list[str]:
@@ -296,5 +320,17 @@ def ensure_writable_dir(outdir: Path, create: bool = True) -> None:
         raise SkelframeError(f"cannot write to output folder {outdir}: {exc.strerror or exc}") from None
 
 
-def _nearest_vertex(mesh: Mesh, p: np.ndarray) -> int:
-    return int(np.argmin(np.linalg.norm(mesh.vertices - p, axis=1)))
+def _call(method, *args, context: RunContext):
+    """``method(*args, context=context)`` when the stage method takes a ``context`` keyword,
+    else ``method(*args)`` (a stage written without one keeps working)."""
+    if _takes_context(method):
+        return method(*args, context=context)
+    return method(*args)
+
+
+def _takes_context(method) -> bool:
+    try:
+        params = inspect.signature(method).parameters
+    except (TypeError, ValueError):
+        return False
+    return "context" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())

@@ -5,6 +5,11 @@ A stage follows scikit-learn's conventions: explicit keyword parameters stored u
 parameter fails fast), and :meth:`Stage.get_params` returns them for the round trip
 ``type(s)(**s.get_params())``. The class attribute ``name`` is what configs select; the
 first line of the class docstring is the description ``skelframe plugins`` prints.
+
+A stage method that does work (``run``, ``match``, ``prepare``) may take a keyword argument
+``context``: the pipeline then passes it the run's :class:`~skelframe.context.RunContext`,
+where stages share derived data (a factored Laplacian, a graph analysis) for one run. Called
+on its own, such a stage gets ``context=None`` and makes a private one.
 """
 from __future__ import annotations
 
@@ -38,6 +43,32 @@ class Stage:
         return {n: sig.parameters[n].default for n in cls.param_names()}
 
     @classmethod
+    def example_params(cls) -> dict[str, Any]:
+        """Parameters to build this stage with for the contract checks (:mod:`skelframe.testing`).
+
+        Returns
+        -------
+        dict
+            Keyword arguments of ``cls(**params)``; by default ``{}``, the defaults. Override
+            it when the defaults cannot run on their own (the ``manual`` endpoints need vertex
+            ids): the checks build the stage from these values.
+        """
+        return {}
+
+    @classmethod
+    def example_inputs(cls):
+        """What the contract checks (:mod:`skelframe.testing`) run this stage on.
+
+        Returns
+        -------
+        skelframe.pipeline.RunResult or (Mesh, int) or None
+            A run's artifacts (:func:`skelframe.testing.make_inputs`), a mesh and its head
+            vertex, or by default ``None``: a small run on the shipped fox (a template whose
+            ``match`` scores 0 there is checked on a synthetic octopus).
+        """
+        return None
+
+    @classmethod
     def description(cls) -> str:
         """First line of the class docstring."""
         doc = inspect.getdoc(cls) or ""
@@ -65,12 +96,20 @@ class RepairStage(Stage):
     """Turns an input mesh into one the method can use.
 
     ``run(mesh) -> (Mesh, dict)``: the mesh to compute on, and a report of what was done.
+    ``suits(report) -> float`` says how well the stage fits a mesh, for ``repair = "auto"``.
     """
 
     kind = "repair"
 
     def run(self, mesh):  # pragma: no cover - interface
         raise NotImplementedError
+
+    def suits(self, report: dict) -> float:
+        """How well this repair fits a mesh with this :func:`~skelframe.topology.mesh_report`,
+        for ``repair = "auto"``: 0 when it is not for such a mesh; the registered repair with
+        the highest positive score runs (ties: by name). By default 0: only run when named.
+        A closed connected manifold with nothing to clean is never repaired."""
+        return 0.0
 
 
 class EndpointDetector(Stage):
@@ -84,14 +123,16 @@ class EndpointDetector(Stage):
     def run(self, mesh, head):  # pragma: no cover - interface
         raise NotImplementedError
 
-    def for_field(self, field: "FieldSolver") -> "EndpointDetector":
-        """The detector to run before ``field``; by default ``self``.
-
-        A detector that checks its endpoints against the field they will be solved with
-        (``auto``) returns a copy that uses that field stage's own parameters. The pipeline
-        calls this with its configured field stage.
-        """
+    def for_mesh(self, source, work) -> "EndpointDetector":
+        """This detector for ``work``, a repaired proxy of the input mesh ``source``; by
+        default ``self``. A detector whose parameters name vertices of the input (``manual``)
+        returns a copy with the nearest vertices of the proxy."""
         return self
+
+    def check_mesh(self, mesh) -> None:
+        """Raise a one-line :class:`~skelframe.errors.SkelframeError` if the parameters cannot
+        apply to ``mesh`` (a vertex id out of range); the pipeline calls it before any work.
+        By default nothing."""
 
 
 class FieldSolver(Stage):
@@ -102,17 +143,19 @@ class FieldSolver(Stage):
     def run(self, mesh, endpoints):  # pragma: no cover - interface
         raise NotImplementedError
 
-    def prepare(self, mesh) -> None:
+    def prepare(self, mesh, context=None) -> None:
         """Start work that depends on ``mesh`` alone, in the background; by default nothing.
 
         The pipeline calls this before the endpoints are detected, so that a solver can
-        overlap its set-up (``harmonic`` builds its Laplacian in a thread) with the
-        detector's work. It must return at once and must not change any result.
+        overlap its set-up (``harmonic`` builds its Laplacian in a thread, into the run
+        context's store of ``mesh``) with the detector's work. It must return at once and
+        must not change any result.
         """
 
     def release(self, mesh) -> None:
-        """Drop what :meth:`prepare` started for ``mesh``; by default nothing. The pipeline
-        calls it when a repair replaced ``mesh`` by another."""
+        """Drop what :meth:`prepare` started for ``mesh`` outside the run context; by default
+        nothing. The pipeline calls it when a repair replaced ``mesh`` by another (and drops
+        the context's store of ``mesh`` itself)."""
 
 
 class GraphBuilder(Stage):
@@ -141,13 +184,14 @@ class Template(Stage):
 
     ``run(mesh, field, graph, skeleton) -> Skeleton``. ``match(mesh, field, graph, skeleton)``
     returns ``(score, evidence)`` for ``--template auto``: the template with the highest
-    positive score is chosen, and every template's evidence is recorded.
+    positive score is chosen, and every template's evidence is recorded. ``match`` is asked
+    of the same configured instance that then runs, so it decides with the parameters the
+    run uses.
     """
 
     kind = "template"
 
-    @classmethod
-    def match(cls, mesh, field, graph, skeleton) -> tuple[float, dict]:
+    def match(self, mesh, field, graph, skeleton) -> tuple[float, dict]:
         return 0.0, {}
 
     def run(self, mesh, field, graph, skeleton):  # pragma: no cover - interface

@@ -1,7 +1,6 @@
 """What kind of surface a mesh is: components, boundary, manifoldness, genus."""
 from __future__ import annotations
 
-import weakref
 
 import numpy as np
 
@@ -26,11 +25,15 @@ def face_components(mesh: Mesh) -> tuple[int, np.ndarray]:
     return count_distinct(labels[used], count), labels.astype(np.int64)
 
 
-_REPORTS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
-def mesh_report(mesh: Mesh) -> dict:
+def mesh_report(mesh: Mesh, store: dict | None = None) -> dict:
     """A JSON-ready summary of the surface.
+
+    Parameters
+    ----------
+    mesh : Mesh
+    store : dict, optional
+        The run's store for ``mesh`` (``RunContext.store(mesh)``): the report is computed
+        once per store (the pipeline asks twice).
 
     Returns
     -------
@@ -41,9 +44,11 @@ def mesh_report(mesh: Mesh) -> dict:
         faces), and ``genus`` when the mesh is a closed connected manifold (from the Euler
         characteristic ``V - E + F = 2 - 2g``).
     """
-    if mesh not in _REPORTS:         # a Mesh is immutable: the pipeline asks twice
-        _REPORTS[mesh] = _report(mesh)
-    return dict(_REPORTS[mesh])
+    if store is None:
+        return _report(mesh)
+    if "mesh-report" not in store:
+        store["mesh-report"] = _report(mesh)
+    return dict(store["mesh-report"])
 
 
 def _report(mesh: Mesh) -> dict:

@@ -33,9 +33,8 @@ def artifacts(request, fox_artifacts, octopus_artifacts):
     scores 0 there), the synthetic octopus's."""
     kind, name = request.node.callspec.params["kind"], request.node.callspec.params["name"]
     if kind == "template":
-        cls = REG.info(kind, name).cls
         a = fox_artifacts
-        if cls.match(a.mesh, a.field, a.graph, a.raw_skeleton)[0] <= 0:
+        if REG.create(kind, name).match(a.mesh, a.field, a.graph, a.raw_skeleton)[0] <= 0:
             return octopus_artifacts
     return fox_artifacts
 

@@ -67,15 +67,15 @@ def test_auto_is_cholmod_when_installed_and_superlu_otherwise(monkeypatch):
 
 
 def test_a_remembered_solution_is_found_whatever_the_order(fox):
-    from skelframe.artifacts import Mesh
-
-    fox = Mesh(fox.vertices, fox.faces)     # its own cache, not the shared fixture's
+    store: dict = {}                        # the run's store for the fox
     u = np.arange(fox.n_vertices, dtype=float)
-    remember_solution(fox, "intrinsic", "auto", [148, 46], [0.0, 2.0], u)
-    got = recall_solution(fox, "intrinsic", "auto", [46, 148], [2.0, 0.0])
+    remember_solution(store, "intrinsic", "auto", [148, 46], [0.0, 2.0], u)
+    got = recall_solution(store, "intrinsic", "auto", [46, 148], [2.0, 0.0])
     assert got is not None and np.array_equal(got, u)
-    assert recall_solution(fox, "intrinsic", "auto", [46, 148], [2.5, 0.0]) is None
-    assert recall_solution(fox, "cotangent", "auto", [46, 148], [2.0, 0.0]) is None
+    assert recall_solution(store, "intrinsic", "auto", [46, 148], [2.5, 0.0]) is None
+    assert recall_solution(store, "cotangent", "auto", [46, 148], [2.0, 0.0]) is None
+    assert recall_solution({}, "intrinsic", "auto", [46, 148], [2.0, 0.0]) is None   # another run
+    assert recall_solution(None, "intrinsic", "auto", [46, 148], [2.0, 0.0]) is None
 
 
 def test_asking_for_cholmod_without_cvxopt_fails_with_the_config(monkeypatch):

@@ -22,6 +22,7 @@ import networkx as nx
 
 from skelframe import hookimpl
 from skelframe.artifacts import Skeleton
+from skelframe.context import RunContext
 from skelframe.errors import StageError
 from skelframe.stages import Embedder
 
@@ -67,10 +68,14 @@ def _interior_levels(f0: float, f1: float, count: int, placement: str, mesh, val
 
 
 def embed_graph(mesh, field, cg, root="pelvis", joints_per_arc=None, spacing="auto",
-                placement="mid", symmetry_tolerance=0.4) -> Skeleton:
-    """Embed a contour graph; see the module docstring. Returns a :class:`Skeleton`."""
+                placement="mid", store: dict | None = None) -> Skeleton:
+    """Embed a contour graph; see the module docstring. Returns a :class:`Skeleton`.
+
+    ``store``: the run's store for ``cg``, where the graph analysis is shared with the
+    templates (:func:`analyse_graph`).
+    """
     values = field.values
-    body = analyse_graph(mesh, field, cg, symmetry_tolerance)
+    body = analyse_graph(mesh, field, cg, store)
     G, T, head, axis, pos = body.G, body.T, body.head, body.axis, body.pos
     f = body.f
     on_axis = set(axis)
@@ -190,19 +195,18 @@ class ContourCentresEmbedder(Embedder):
     placement : {"mid", "curvature"}
         Values of the subdivision joints: evenly spaced in f, or at the sharpest bends of
         the centre line (elbows and knees when a limb is bent).
-    symmetry_tolerance : float
-        Relative tolerance on branch extents in the symmetry test.
+
+    The symmetry axis is the one the graph builder chose the graph with (its
+    ``symmetry_tolerance``, recorded in the graph's ``info``).
     """
 
     name = "contour-centres"
 
-    def __init__(self, root="pelvis", joints_per_arc=None, spacing="auto", placement="mid",
-                 symmetry_tolerance=0.4):
+    def __init__(self, root="pelvis", joints_per_arc=None, spacing="auto", placement="mid"):
         self.root = root
         self.joints_per_arc = joints_per_arc
         self.spacing = spacing
         self.placement = placement
-        self.symmetry_tolerance = symmetry_tolerance
 
     def validate(self):
         self._check(self.root in ROOTS, "root", " or ".join(ROOTS))
@@ -213,15 +217,13 @@ class ContourCentresEmbedder(Embedder):
                     and not isinstance(self.spacing, bool) and 0 < self.spacing <= 1),
                     "spacing", '"auto" or a number in (0, 1]')
         self._check(self.placement in PLACEMENTS, "placement", " or ".join(PLACEMENTS))
-        self._check(isinstance(self.symmetry_tolerance, (int, float)) and 0 <= self.symmetry_tolerance <= 2,
-                    "symmetry_tolerance", "a number in [0, 2]")
 
-    def run(self, mesh, field, graph):
+    def run(self, mesh, field, graph, context=None):
         if graph.graph.number_of_nodes() == 0:
             raise StageError("embedder: the contour graph is empty")
         return embed_graph(mesh, field, graph, root=self.root, joints_per_arc=self.joints_per_arc,
                            spacing=self.spacing, placement=self.placement,
-                           symmetry_tolerance=self.symmetry_tolerance)
+                           store=RunContext.ensure(context).store(graph))
 
 
 @hookimpl

@@ -12,18 +12,20 @@ Method, and why:
    tips. Keeping maxima whose persistence exceeds ``persistence * mesh.scale`` drops the
    bumps of a hoof or a paw and keeps the limbs; each dropped maximum is *clustered* into the
    elder maximum it merges with (the tip of the same limb), recorded in ``info``.
-3. Verification against the field that will be solved with them: the pipeline's ``harmonic``
-   field stage (its Laplacian and solver; the defaults when the pipeline's field is another,
-   see :meth:`for_field`) is solved with the candidates, and a candidate that is not a
+3. Verification against the field that will be solved with them: the Laplace problem is
+   solved with the candidates (with the Laplacian, solver and ordering of the run's field
+   stage when it has those parameters, as ``harmonic`` does; the defaults otherwise), and a
+   candidate that is not a
    strict local maximum of it (two tips on one limb, or a tip whose distance is lower than
    the field around it) is dropped, lowest persistence first, and the field solved again,
    until every endpoint is one. So every returned endpoint is a leaf of the contour graph by
-   construction, not by luck (docs/field-and-endpoints.md). The Laplacian is cached on the
-   mesh, so the field stage that follows reuses it.
+   construction, not by luck (docs/field-and-endpoints.md). The Laplacian and the final
+   solution are kept in the run's context (:class:`skelframe.context.RunContext`), so the
+   field stage that follows reuses them.
 """
 from __future__ import annotations
 
-import copy
+from types import SimpleNamespace
 
 import numpy as np
 import scipy.sparse as sp
@@ -32,9 +34,13 @@ from scipy.sparse.csgraph import minimum_spanning_tree
 from skelframe import hookimpl
 from skelframe.artifacts import Endpoints
 from skelframe.errors import StageError
+from skelframe.context import RunContext
 from skelframe.stages import EndpointDetector
 
 from skelframe_plugins.lib.extrema import is_strict_max, sos_rank
+from skelframe_plugins.lib.extrema_repair import remove_free_extrema
+from skelframe_plugins.lib.laplacian import (DEFAULT_FIELD, LAPLACIANS, ORDERINGS, SOLVERS, DirichletFactor,
+                                             check_reachable, factor_order, laplacian, remember_solution)
 from skelframe_plugins.lib.geodesic import check_vertex, surface_distance
 
 __all__ = ["AutoEndpoints", "ascent_basins", "max_persistence", "persistent_maxima"]
@@ -209,23 +215,9 @@ class AutoEndpoints(EndpointDetector):
                     "a number in [0, 1) (fraction of the mesh's largest bounding-box side)")
         self._check(isinstance(self.verify, bool), "verify", "true or false")
 
-    #: the harmonic field stage the candidates are checked against (None: its defaults)
-    _field = None
-
-    def for_field(self, field):
-        """Check against ``field`` itself when it is the harmonic field (its Laplacian and
-        solver), so the field stage finds the solution already made and does not solve again."""
-        if getattr(field, "name", None) != "harmonic":
-            return self
-        other = copy.copy(self)
-        other._field = field
-        return other
-
-    def _verify(self, mesh, head, d, kept, kp, rejected):
-        return _verify_candidates(mesh, head, d, kept, kp, rejected, self._field)
-
-    def run(self, mesh, head):
+    def run(self, mesh, head, context=None):
         self.validate()
+        context = RunContext.ensure(context)
         head = check_vertex(mesh, head, "head vertex")
         d = surface_distance(mesh, head)
         reach = np.isfinite(d)
@@ -241,7 +233,8 @@ class AutoEndpoints(EndpointDetector):
                              "no maximum away from it); give endpoints.vertices with endpoints.name = \"manual\"")
         rejected = []
         if self.verify:
-            kept, kp = self._verify(mesh, head, d, kept, kp, rejected)
+            kept, kp = _verify_candidates(mesh, head, d, kept, kp, rejected,
+                                          _solve_params(context.stage("field")), context.store(mesh))
         # stable output order: by vertex id
         o = np.argsort(kept)
         kept, kp = kept[o], kp[o]
@@ -259,23 +252,30 @@ class AutoEndpoints(EndpointDetector):
         return Endpoints(head, kept, d[kept], method=self.name, info=info)
 
 
-def _verify_candidates(mesh, head, d, kept, kp, rejected, field=None):
+def _solve_params(field_stage) -> SimpleNamespace:
+    """The Laplace solve to check the candidates with: the ``laplacian``, ``solver`` and
+    ``ordering`` parameters of the run's field stage where it has them (valid values only),
+    the library's defaults otherwise (another field, or a detector run on its own)."""
+    params = field_stage.get_params() if field_stage is not None else {}
+    choices = {"laplacian": LAPLACIANS, "solver": SOLVERS, "ordering": ORDERINGS}
+    return SimpleNamespace(**{k: params[k] if params.get(k) in allowed else getattr(DEFAULT_FIELD, k)
+                              for k, allowed in choices.items()})
+
+
+def _verify_candidates(mesh, head, d, kept, kp, rejected, field, store):
     """Drop candidates until each is a strict maximum of the harmonic field solved with them.
 
     The Laplacian is factored once for all candidates; dropping one frees its vertex through
     :meth:`DirichletFactor.solve_freed` (no new factorisation), and the final raw solution is
-    remembered so the ``harmonic`` field stage that follows does not solve it again.
+    kept in ``store`` (the run's store of ``mesh``) so the field stage that follows does not
+    solve it again. ``field``: the solve's ``laplacian``, ``solver`` and ``ordering``.
     """
-    from skelframe_plugins.lib.extrema_repair import remove_free_extrema
-    from skelframe_plugins.lib.laplacian import (DEFAULT_FIELD, DirichletFactor, check_reachable, factor_order,
-                                                 laplacian, remember_solution)
-
-    field = field if field is not None else DEFAULT_FIELD
     check_reachable(mesh.adjacency, np.concatenate([[head], kept]).astype(np.int64), mesh.components)
-    L = laplacian(mesh, field.laplacian)
+    L = laplacian(mesh, field.laplacian, store)
     fixed = np.concatenate([[head], kept]).astype(np.int64)
     vals = np.concatenate([[0.0], d[kept]])
-    fac = DirichletFactor(L, fixed, field.solver, factor_order(mesh, field.laplacian, field.solver, field.ordering))
+    fac = DirichletFactor(L, fixed, field.solver,
+                          factor_order(mesh, field.laplacian, field.solver, field.ordering, store))
     freed: list[int] = []
     while True:
         raw = fac.solve_freed(vals, freed)
@@ -294,7 +294,7 @@ def _verify_candidates(mesh, head, d, kept, kp, rejected, field=None):
         if len(freed) == len(kept):
             raise StageError("auto endpoints: no candidate is a maximum of the harmonic field")
     keep = alive - 1
-    remember_solution(mesh, field.laplacian, field.solver, fixed[np.concatenate([[0], alive])],
+    remember_solution(store, field.laplacian, field.solver, fixed[np.concatenate([[0], alive])],
                       vals[np.concatenate([[0], alive])], raw, field.ordering)
     return kept[keep], kp[keep]
 

@@ -11,6 +11,8 @@ from skelframe.artifacts import Endpoints
 from skelframe.errors import ConfigError, StageError
 from skelframe.stages import EndpointDetector
 
+from skelframe.picking import nearest_vertex
+
 from skelframe_plugins.lib.geodesic import check_vertex, surface_distance
 
 __all__ = ["ManualEndpoints", "manual_endpoints"]
@@ -68,12 +70,41 @@ class ManualEndpoints(EndpointDetector):
         # default avoids the shared-mutable-default trap
         self.vertices = vertices
 
+    @classmethod
+    def example_params(cls):
+        """The fox's four paws and tail tip (``examples/fox/fox.ply``, head 148), where the
+        automatic detector finds them: the default ``()`` names no vertex, so cannot run.
+
+        Returns
+        -------
+        dict
+            ``{"vertices": [...]}``, five vertex ids.
+        """
+        # on the synthetic stand-in of an installed wheel (thousands of vertices, its head on
+        # the muzzle) these are just five distinct vertices: enough to check the mechanics
+        return {"vertices": [46, 86, 131, 204, 243]}
+
     def validate(self):
         v = self.vertices
         ok = isinstance(v, (list, tuple, np.ndarray)) and all(
             isinstance(x, (int, np.integer)) and not isinstance(x, bool) for x in v)
         if not ok:
             raise ConfigError(f"endpoints.vertices must be a list of vertex indices, got {v!r}")
+
+    def check_mesh(self, mesh):
+        """Every given vertex must be a vertex of the input mesh (checked before any work)."""
+        for v in self.vertices:
+            if not 0 <= int(v) < mesh.n_vertices:
+                raise StageError(f"endpoint vertex {v!r} is out of range (the mesh has "
+                                 f"{mesh.n_vertices} vertices)")
+
+    def for_mesh(self, source, work):
+        """The same extremities on a repaired proxy: each given vertex of ``source`` becomes
+        the nearest vertex of ``work``."""
+        if work is source or not len(self.vertices):
+            return self
+        pts = source.vertices[np.asarray(self.vertices, dtype=np.int64)]
+        return type(self)(**{**self.get_params(), "vertices": [nearest_vertex(work, p) for p in pts]})
 
     def run(self, mesh, head):
         self.validate()

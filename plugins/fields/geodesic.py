@@ -29,6 +29,7 @@ import numpy as np
 
 from skelframe import hookimpl
 from skelframe.artifacts import ScalarField
+from skelframe.context import RunContext
 from skelframe.stages import FieldSolver
 from skelframe_plugins.lib.geodesic import METHODS, geodesic_distance, heat_solver
 from skelframe_plugins.toolkit.fields import check_field_input, extrema_info, is_positive_number
@@ -63,15 +64,16 @@ class GeodesicField(FieldSolver):
                     f"one of {', '.join(METHODS)}")
         self._check(is_positive_number(self.t_coef, 0.0, 100.0), "t_coef", "a number in (0, 100]")
 
-    def run(self, mesh, endpoints):
+    def run(self, mesh, endpoints, context=None):
         self.validate()
+        store = RunContext.ensure(context).store(mesh)
         head, ext = check_field_input(mesh, endpoints, self.name)
         t0 = time.perf_counter()
         factor = 0.0
         if self.method == "heat":
-            _, factor = heat_solver(mesh, self.t_coef)
+            _, factor = heat_solver(mesh, self.t_coef, store)
         t1 = time.perf_counter()
-        d = geodesic_distance(mesh, head, self.method, self.t_coef)
+        d = geodesic_distance(mesh, head, self.method, self.t_coef, store)
         t2 = time.perf_counter()
         info = {"method": self.method,
                 "time": {"factor": round(factor, 6), "solve": round(t2 - t1, 6),

@@ -20,6 +20,7 @@ import numpy as np
 
 from skelframe import hookimpl
 from skelframe.artifacts import ScalarField
+from skelframe.context import RunContext
 from skelframe.stages import FieldSolver
 from skelframe_plugins.lib.extrema import is_strict_max
 from skelframe_plugins.lib.geodesic import geodesic_distance, heat_solver
@@ -52,7 +53,7 @@ def vertex_areas(mesh) -> np.ndarray:
 
 
 def farthest_point_sources(mesh, first: int, k: int, method: str = "heat",
-                           t_coef: float = 1.0):
+                           t_coef: float = 1.0, store: dict | None = None):
     """Farthest-point sampling of ``k`` sources, starting at ``first``, and their distances.
 
     Each new source is the vertex farthest from all sources so far (ties: lowest id), so the
@@ -68,6 +69,8 @@ def farthest_point_sources(mesh, first: int, k: int, method: str = "heat",
         Number of sources; capped at the number of vertices.
     method : {"heat", "dijkstra"}
     t_coef : float
+    store : dict, optional
+        The run's store for ``mesh``: the heat solver is factored once for all sources.
 
     Returns
     -------
@@ -77,13 +80,14 @@ def farthest_point_sources(mesh, first: int, k: int, method: str = "heat",
     """
     n = mesh.n_vertices
     k = min(int(k), n)
+    store = {} if store is None else store          # one heat factorisation for all sources
     sources = np.empty(k, dtype=np.int64)
     D = np.empty((k, n), dtype=np.float64)
     s = int(first)
     dmin = None
     for i in range(k):
         sources[i] = s
-        D[i] = geodesic_distance(mesh, s, method, t_coef)
+        D[i] = geodesic_distance(mesh, s, method, t_coef, store)
         dmin = D[i].copy() if dmin is None else np.minimum(dmin, D[i])
         dmin[sources[: i + 1]] = -1.0   # never pick a source twice (heat values are ~0, not 0)
         s = int(np.argmax(dmin))
@@ -159,15 +163,16 @@ class GeodesicIntegralField(FieldSolver):
                     f"one of {', '.join(METHODS)}")
         self._check(is_positive_number(self.t_coef, 0.0, 100.0), "t_coef", "a number in (0, 100]")
 
-    def run(self, mesh, endpoints):
+    def run(self, mesh, endpoints, context=None):
         self.validate()
+        store = RunContext.ensure(context).store(mesh)
         head, ext = check_field_input(mesh, endpoints, self.name)
         t0 = time.perf_counter()
         factor = 0.0
         if self.method == "heat":
-            _, factor = heat_solver(mesh, self.t_coef)
+            _, factor = heat_solver(mesh, self.t_coef, store)
         t1 = time.perf_counter()
-        src, D = farthest_point_sources(mesh, head, self.sources, self.method, self.t_coef)
+        src, D = farthest_point_sources(mesh, head, self.sources, self.method, self.t_coef, store)
         t2 = time.perf_counter()
         mu, a = geodesic_integral(mesh, src, D)
         t3 = time.perf_counter()

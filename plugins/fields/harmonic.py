@@ -18,6 +18,7 @@ import numpy as np
 
 from skelframe import hookimpl
 from skelframe.artifacts import ScalarField
+from skelframe.context import RunContext
 from skelframe.errors import ConfigError, StageError
 from skelframe.stages import FieldSolver
 
@@ -33,7 +34,8 @@ __all__ = ["HarmonicField", "harmonic_field"]
 # -- pure functions -------------------------------------------------------------------------
 
 def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: str = "intrinsic",
-                   solver: str = "auto", repair: bool = True, ordering: str = "auto"):
+                   solver: str = "auto", repair: bool = True, ordering: str = "auto",
+                   store: dict | None = None):
     """Solve system (1) on ``mesh`` and repair the free extrema.
 
     Parameters
@@ -63,16 +65,17 @@ def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: 
     fixed = np.asarray(fixed, dtype=np.int64)
     check_reachable(mesh.adjacency, fixed, mesh.components)
     t0 = time.perf_counter()
-    L = laplacian(mesh, laplacian_kind)
+    store = {} if store is None else store
+    L = laplacian(mesh, laplacian_kind, store)
     t1 = time.perf_counter()
-    f = recall_solution(mesh, laplacian_kind, solver, fixed, values, ordering)
+    f = recall_solution(store, laplacian_kind, solver, fixed, values, ordering)
     reused = f is not None
     concrete = resolve_solver(solver)
     if f is None:
         f = solve_dirichlet(L, fixed, values, solver=solver,
-                            order=factor_order(mesh, laplacian_kind, solver, ordering))
+                            order=factor_order(mesh, laplacian_kind, solver, ordering, store))
     t2 = time.perf_counter()
-    info = {"laplacian": laplacian_kind, "laplacian_source": laplacian_source(mesh, laplacian_kind),
+    info = {"laplacian": laplacian_kind, "laplacian_source": laplacian_source(mesh, laplacian_kind, store),
             "solver": concrete, "ordering": _ordering_used(concrete, wants_order(mesh, solver, ordering)),
             "seconds_laplacian": round(t1 - t0, 6), "seconds_solve": round(t2 - t1, 6),
             "solve_reused": reused}
@@ -117,17 +120,16 @@ class HarmonicField(FieldSolver):
             raise ConfigError("field.solver = \"cholmod\" needs the package cvxopt: "
                               "pip install \"skelframe[cholmod]\" (or use solver = \"auto\")")
 
-    def prepare(self, mesh):
+    def prepare(self, mesh, context=None):
         """Build the Laplacian of big meshes in a background thread (:func:`laplacian.prefetch`),
-        and the elimination order when the solver factors and the ordering asks for one."""
-        _laplacian.prefetch(mesh, self.laplacian, self.solver, self.ordering)   # bad values: validate() reports
+        and the elimination order when the solver factors and the ordering asks for one,
+        into the run's store of ``mesh`` (nothing without a context: no one would join it)."""
+        if context is not None:    # bad values start nothing: validate() reports them
+            _laplacian.prefetch(mesh, self.laplacian, self.solver, self.ordering, context.store(mesh))
 
-    def release(self, mesh):
-        """Drop what :meth:`prepare` started for ``mesh``."""
-        _laplacian.discard(mesh)
-
-    def run(self, mesh, endpoints):
+    def run(self, mesh, endpoints, context=None):
         self.validate()
+        context = RunContext.ensure(context)
         fixed = endpoints.all_vertices
         vals = endpoints.all_values
         bad = fixed[(fixed < 0) | (fixed >= mesh.n_vertices)]
@@ -140,7 +142,8 @@ class HarmonicField(FieldSolver):
             raise StageError("harmonic: the head and the endpoints must be distinct vertices")
         if not np.all(np.isfinite(vals)):
             raise StageError("harmonic: endpoint values must be finite")
-        f, rank, info = harmonic_field(mesh, fixed, vals, self.laplacian, self.solver, ordering=self.ordering)
+        f, rank, info = harmonic_field(mesh, fixed, vals, self.laplacian, self.solver, ordering=self.ordering,
+                                       store=context.store(mesh))
         A = mesh.adjacency
         # the leaves of the skeleton are the constrained vertices only if each is an extremum
         # of the expected kind; say which are not (the detector's problem, not the solver's)

@@ -27,6 +27,7 @@ import scipy.sparse as sp
 
 from skelframe import hookimpl
 from skelframe.artifacts import ScalarField
+from skelframe.context import RunContext
 from skelframe.errors import StageError
 from skelframe.stages import FieldSolver
 from skelframe_plugins.toolkit.fields import check_field_input, extrema_info
@@ -110,13 +111,14 @@ class PoissonField(FieldSolver):
         self._check(isinstance(self.laplacian, str) and self.laplacian in LAPLACIANS,
                     "laplacian", f"one of {', '.join(LAPLACIANS)}")
 
-    def run(self, mesh, endpoints):
+    def run(self, mesh, endpoints, context=None):
         self.validate()
+        store = RunContext.ensure(context).store(mesh)
         head, ext = check_field_input(mesh, endpoints, self.name)
         if len(ext) == 0:
             raise StageError("field poisson needs at least one extremity (a sink) besides the head")
         t0 = time.perf_counter()
-        L = laplacian(mesh, self.laplacian)
+        L = laplacian(mesh, self.laplacian, store)
         t1 = time.perf_counter()
         u = poisson_field(L, head, ext)
         t2 = time.perf_counter()

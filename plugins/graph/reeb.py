@@ -13,7 +13,7 @@ from skelframe_plugins.lib.graph_filter import (arc_weight, auto_threshold, brea
                                                 graph_range, prune_leaves)
 from skelframe_plugins.lib.contacts import unglue_contacts
 from skelframe_plugins.lib.reeb_graph import reeb_graph
-from skelframe_plugins.lib.symmetry import symmetry_axis
+from skelframe_plugins.lib.symmetry import DEFAULT_TOLERANCE, symmetry_axis
 
 #: auto σ tries thresholds among interior arcs lighter than this
 SIGMA_CAP = 0.1
@@ -32,7 +32,7 @@ def _counts(G) -> dict:
     return c
 
 
-def axis_score(G, head, mesh, values, tol=0.4, centres: dict | None = None) -> tuple:
+def axis_score(G, head, mesh, values, tol=DEFAULT_TOLERANCE, centres: dict | None = None) -> tuple:
     """How well the symmetry axis of ``G`` captures the body (loops cut on a copy).
 
     (sum of squared sizes of the symmetry classes of two or more found along the axis,
@@ -55,7 +55,8 @@ def axis_score(G, head, mesh, values, tol=0.4, centres: dict | None = None) -> t
     return (paired - unpaired, len(sym["nodes"]))
 
 
-def choose_sigma(G, head, frange, protected, mesh, values, cap=SIGMA_CAP, centres: dict | None = None):
+def choose_sigma(G, head, frange, protected, mesh, values, cap=SIGMA_CAP, centres: dict | None = None,
+                 tol=DEFAULT_TOLERANCE):
     """σ for the paper's purpose: the smallest threshold that best reveals the symmetry axis.
 
     Contracting the light interior arcs merges the saddles that one symmetric branching
@@ -82,7 +83,7 @@ def choose_sigma(G, head, frange, protected, mesh, values, cap=SIGMA_CAP, centre
     for s in cands:
         H = G.copy()
         contract_interior(H, s, [], protected)
-        score = axis_score(H, head, mesh, values, centres=centres)
+        score = axis_score(H, head, mesh, values, tol, centres=centres)
         tried.append([round(s, 6), *score])
         # the smallest σ wins a tie: contraction also drops the small loops it closes, and a
         # loop is better unglued (contacts.py) than contracted away
@@ -92,7 +93,7 @@ def choose_sigma(G, head, frange, protected, mesh, values, cap=SIGMA_CAP, centre
 
 
 def refine_contractions(G, head, frange, protected, mesh, values, history, cap=SIGMA_CAP,
-                        max_steps=32, centres: dict | None = None) -> list:
+                        max_steps=32, centres: dict | None = None, tol=DEFAULT_TOLERANCE) -> list:
     """After the σ threshold: contract single light interior arcs that improve the axis.
 
     One threshold cannot always do it: when the spine weighs less than the arc between the two
@@ -102,7 +103,7 @@ def refine_contractions(G, head, frange, protected, mesh, values, history, cap=S
     repeated until nothing helps. Contracts ``G`` in place; returns the weights contracted.
     """
     done = []
-    base = axis_score(G, head, mesh, values, centres=centres)
+    base = axis_score(G, head, mesh, values, tol, centres=centres)
     for _ in range(max_steps):
         arcs = sorted((arc_weight(e, frange), u, v, k) for u, v, k, e in G.edges(keys=True, data=True)
                       if u != v and G.degree(u) > 1 and G.degree(v) > 1 and arc_weight(e, frange) < cap)
@@ -110,7 +111,7 @@ def refine_contractions(G, head, frange, protected, mesh, values, history, cap=S
             H = G.copy()
             if not _contract_one(H, u, v, k, protected, []):
                 continue
-            score = axis_score(H, head, mesh, values, centres=centres)
+            score = axis_score(H, head, mesh, values, tol, centres=centres)
             if score[0] > base[0]:
                 _contract_one(G, u, v, k, protected, history)
                 base = score
@@ -187,14 +188,20 @@ class ReebGraphBuilder(GraphBuilder):
         unlike the harmonic one, has extrema of its own) is removed too, lightest first. An
         endpoint accounts for the nearest leaf within 5% of the mesh's size. ``"all"`` keeps
         every leaf heavier than β.
+    symmetry_tolerance : float
+        Relative tolerance on branch extents that makes two branches alike in the symmetry
+        search (Algorithm 1). The one setting of it for the run: the automatic σ is chosen to
+        reveal the symmetry axis with it, and it is recorded in ``ContourGraph.info``, where
+        the embedder and the templates read it, so they all see the same axis.
     """
 
     name = "reeb"
 
-    def __init__(self, sigma="auto", beta="auto", leaves="endpoints"):
+    def __init__(self, sigma="auto", beta="auto", leaves="endpoints", symmetry_tolerance=DEFAULT_TOLERANCE):
         self.sigma = sigma
         self.beta = beta
         self.leaves = leaves
+        self.symmetry_tolerance = symmetry_tolerance
 
     def validate(self):
         for p in ("sigma", "beta"):
@@ -202,8 +209,13 @@ class ReebGraphBuilder(GraphBuilder):
             ok = v == "auto" or (isinstance(v, (int, float)) and not isinstance(v, bool) and 0 <= v < 1)
             self._check(ok, p, '"auto" or a number in [0, 1)')
         self._check(self.leaves in ("endpoints", "all"), "leaves", '"endpoints" or "all"')
+        tol = self.symmetry_tolerance
+        self._check(isinstance(tol, (int, float)) and not isinstance(tol, bool) and 0 <= tol <= 2,
+                    "symmetry_tolerance", "a number in [0, 2]")
 
     def run(self, mesh, field, endpoints):
+        self.validate()
+        tol = float(self.symmetry_tolerance)
         values = field.values
         if values.shape != (mesh.n_vertices,):
             raise StageError(f"graph: the field has shape {values.shape}, expected ({mesh.n_vertices},)")
@@ -233,7 +245,7 @@ class ReebGraphBuilder(GraphBuilder):
         # arcs of the copies share their triangle arrays; brainstem 3.8 -> 0.7 s), see contacts.py
         centres: dict = {}
         if self.sigma == "auto":
-            sigma, tried = choose_sigma(G, head_node, frange, protected, mesh, values, centres=centres)
+            sigma, tried = choose_sigma(G, head_node, frange, protected, mesh, values, centres=centres, tol=tol)
         else:
             sigma = float(self.sigma)
         refined = []
@@ -244,8 +256,9 @@ class ReebGraphBuilder(GraphBuilder):
             for s0 in (sigma, 0.0):
                 H, hist = G.copy(), []
                 contract_interior(H, s0, hist, protected)
-                ref = refine_contractions(H, head_node, frange, protected, mesh, values, hist, centres=centres)
-                routes.append((axis_score(H, head_node, mesh, values, centres=centres)[0], -len(routes), s0, H,
+                ref = refine_contractions(H, head_node, frange, protected, mesh, values, hist, centres=centres,
+                                          tol=tol)
+                routes.append((axis_score(H, head_node, mesh, values, tol, centres=centres)[0], -len(routes), s0, H,
                                hist, ref))
             _, _, sigma, H, hist, refined = max(routes, key=lambda r: (r[0], r[1]))
             G.clear()
@@ -269,6 +282,7 @@ class ReebGraphBuilder(GraphBuilder):
             "pruned_leaves": pruned_vertices,
             "pruned_endpoints": sorted(constrained & set(pruned_vertices)),
             "leaves": self.leaves,
+            "symmetry_tolerance": tol,
             "operations": len(history),
         }
         return ContourGraph(graph=G, head_node=head_node, info=info, history=history)

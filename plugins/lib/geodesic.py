@@ -7,7 +7,6 @@ and fast marching (potpourri3d) serve the geodesic fields.
 from __future__ import annotations
 
 import time
-import weakref
 
 import numpy as np
 
@@ -17,10 +16,6 @@ __all__ = ["METHODS", "surface_distance", "check_vertex", "heat_solver", "geodes
 
 #: the discretisations of :func:`geodesic_distance`
 METHODS = ("heat", "fmm", "dijkstra")
-
-# one factored heat solver per (mesh, t_coef); weak so it goes away with the mesh, as the
-# Laplacian cache of laplacian.py does
-_HEAT: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
 def check_vertex(mesh, v, what: str = "vertex") -> int:
@@ -62,8 +57,8 @@ def surface_distance(mesh, source: int) -> np.ndarray:
     return np.asarray(dijkstra(mesh.edge_graph, directed=True, indices=s), dtype=np.float64)
 
 
-def heat_solver(mesh, t_coef: float = 1.0):
-    """The potpourri3d heat-method solver of ``mesh``, factored once and cached.
+def heat_solver(mesh, t_coef: float = 1.0, store: dict | None = None):
+    """The potpourri3d heat-method solver of ``mesh``, factored once per ``store``.
 
     Parameters
     ----------
@@ -71,6 +66,9 @@ def heat_solver(mesh, t_coef: float = 1.0):
     t_coef : float
         Diffusion time as a multiple of the squared mean edge length (1 is Crane et al.'s
         choice; larger is smoother and less accurate).
+    store : dict, optional
+        The run's store for ``mesh`` (``RunContext.store(mesh)``) that keeps the factored
+        solver; without one, it is factored for this call alone.
 
     Returns
     -------
@@ -78,29 +76,30 @@ def heat_solver(mesh, t_coef: float = 1.0):
         ``solver.compute_distance(v) -> (n,) float64``; about 36 ms per query on the
         48k-vertex horse once the 0.5 s factorisation is done.
     factor_seconds : float
-        Time spent factoring in this call (0 when it came from the cache).
+        Time spent factoring in this call (0 when it came from the store).
     """
-    per_mesh = _HEAT.setdefault(mesh, {})
-    key = float(t_coef)
-    if key in per_mesh:
-        return per_mesh[key], 0.0
+    store = {} if store is None else store
+    key = ("heat-solver", float(t_coef))
+    if key in store:
+        return store[key], 0.0
     try:
         import potpourri3d as pp3d
     except ImportError as exc:   # optional at import time, fails on first use with the reason
         raise StageError(f"geodesic method 'heat' needs potpourri3d ({exc})") from None
     t0 = time.perf_counter()
     try:
-        solver = pp3d.MeshHeatMethodDistanceSolver(mesh.vertices, mesh.faces, t_coef=key,
+        solver = pp3d.MeshHeatMethodDistanceSolver(mesh.vertices, mesh.faces, t_coef=key[1],
                                                    use_robust=True)
     except (ValueError, RuntimeError) as exc:
         msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise StageError(f"the heat method cannot use this mesh ({msg}); try "
                          "method='dijkstra' or a repair stage") from None
-    per_mesh[key] = solver
+    store[key] = solver
     return solver, time.perf_counter() - t0
 
 
-def geodesic_distance(mesh, source: int, method: str = "heat", t_coef: float = 1.0) -> np.ndarray:
+def geodesic_distance(mesh, source: int, method: str = "heat", t_coef: float = 1.0,
+                      store: dict | None = None) -> np.ndarray:
     """Geodesic distance from one vertex to every vertex.
 
     Parameters
@@ -112,6 +111,8 @@ def geodesic_distance(mesh, source: int, method: str = "heat", t_coef: float = 1
     method : {"heat", "fmm", "dijkstra"}
     t_coef : float
         Heat-method diffusion time factor (``heat`` only).
+    store : dict, optional
+        Keeps the heat solver between calls (:func:`heat_solver`).
 
     Returns
     -------
@@ -119,7 +120,7 @@ def geodesic_distance(mesh, source: int, method: str = "heat", t_coef: float = 1
         ``d[source] == 0``, non-negative, in mesh units.
     """
     if method == "heat":
-        solver, _ = heat_solver(mesh, t_coef)
+        solver, _ = heat_solver(mesh, t_coef, store)
         d = np.asarray(solver.compute_distance(int(source)), dtype=np.float64).reshape(-1)
     elif method == "fmm":
         import potpourri3d as pp3d

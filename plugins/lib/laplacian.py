@@ -11,13 +11,14 @@ who needs a factored Laplacian). Two discretisations of the same P1 finite eleme
   obtuse triangles and the maximum principle fails there (extra extrema).
 
 Both return the *weak* (stiffness) matrix: symmetric positive semi-definite, rows summing
-to zero, positive diagonal. The Laplacian depends only on the mesh, so it is cached per
-:class:`~skelframe.artifacts.Mesh` object (weakly: it goes away with the mesh).
+to zero, positive diagonal. The Laplacian depends only on the mesh, so a caller that needs
+it more than once passes a ``store`` (the run's dict for that mesh,
+``skelframe.context.RunContext.store(mesh)``): it is built once per store, and goes away
+with it. Nothing is cached in this module.
 """
 from __future__ import annotations
 
 import threading
-import weakref
 from types import SimpleNamespace
 
 import numpy as np
@@ -30,7 +31,7 @@ __all__ = ["check_reachable", "DEFAULT_FIELD", "LAPLACIANS", "SOLVERS", "laplaci
            "intrinsic_laplacian", "solve_dirichlet", "cholespy_available", "cholmod_available", "resolve_solver",
            "factorize", "free_block_lower", "DirichletFactor", "remember_solution", "recall_solution",
            "laplacian_order", "uses_nested_dissection", "wants_order", "factor_order", "prefetch",
-           "discard", "ORDERINGS"]
+           "ORDERINGS"]
 
 LAPLACIANS = ("intrinsic", "cotangent")
 #: ``auto`` is CHOLMOD's supernodal Cholesky when the optional package cvxopt is installed
@@ -51,14 +52,14 @@ ORDERINGS = ("auto", "solver", "nested-dissection")
 #: ``ordering``, as the harmonic field stage names them), for code that solves without a stage
 DEFAULT_FIELD = SimpleNamespace(laplacian="intrinsic", solver="auto", ordering="auto")
 
-_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 #: meshes with at least this many faces get their Laplacian built in a background thread by
 #: :func:`prefetch` (below it, the thread costs more than the overlap saves)
 PREFETCH_FACES = 50_000
 #: ordering ``auto`` is nested dissection for meshes with at least this many faces; smaller
 #: ones keep the solver's own, which gives less fill there and costs little
 ORDER_FACES = 50_000
-_PENDING: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()   # mesh -> {kind: (thread, box)}
+# guards the hand-over of a background build (its thread and result box, kept in the
+# caller's store) between the thread that starts it and the one that joins it
 _LOCK = threading.Lock()
 #: cvxopt.cholmod.options is one dict for the process: one factorisation at a time sets it
 _CHOLMOD_LOCK = threading.Lock()
@@ -153,29 +154,34 @@ def _intrinsic_with_source(vertices, faces, mollify_factor: float = 1e-5):
     return sp.csr_matrix(L), "robust-laplacian"
 
 
-def laplacian(mesh, kind: str = "intrinsic") -> sp.csr_matrix:
-    """The Laplacian of ``mesh`` of the given kind, computed once per mesh object.
+def laplacian(mesh, kind: str = "intrinsic", store: dict | None = None) -> sp.csr_matrix:
+    """The Laplacian of ``mesh`` of the given kind.
 
     Parameters
     ----------
     mesh : skelframe.artifacts.Mesh
     kind : {"intrinsic", "cotangent"}
+    store : dict, optional
+        Where this mesh's derived data is kept for the run (``RunContext.store(mesh)``):
+        the matrix is built once per store, and a build :func:`prefetch` started there is
+        joined. Without one, the matrix is built for this call alone.
 
     Returns
     -------
     L : (n, n) scipy.sparse.csr_matrix float64, read-only by convention (shared)
     """
-    return _cached(mesh, kind)[0]
+    return _cached(mesh, kind, store)[0]
 
 
-def laplacian_source(mesh, kind: str = "intrinsic") -> str:
-    """Which code built ``laplacian(mesh, kind)``: ``skelframe``, ``robust-laplacian`` (the
-    non-manifold fallback of the intrinsic one) or ``cotangent``."""
-    return _cached(mesh, kind)[1]
+def laplacian_source(mesh, kind: str = "intrinsic", store: dict | None = None) -> str:
+    """Which code built ``laplacian(mesh, kind, store)``: ``skelframe``, ``robust-laplacian``
+    (the non-manifold fallback of the intrinsic one) or ``cotangent``."""
+    return _cached(mesh, kind, store)[1]
 
 
-def prefetch(mesh, kind: str = "intrinsic", solver: str = "auto", ordering: str = "auto") -> None:
-    """Start building ``laplacian(mesh, kind)`` in a background thread; return at once.
+def prefetch(mesh, kind: str = "intrinsic", solver: str = "auto", ordering: str = "auto",
+             store: dict | None = None) -> None:
+    """Start building ``laplacian(mesh, kind, store)`` in a background thread; return at once.
 
     The pipeline calls this (through :meth:`FieldSolver.prepare`) before its other mesh-only
     work (the mesh report, the distance from the head, the persistence of its maxima). The
@@ -195,14 +201,18 @@ def prefetch(mesh, kind: str = "intrinsic", solver: str = "auto", ordering: str 
     solver, ordering : see :data:`SOLVERS`, :data:`ORDERINGS`
         When they ask for a nested-dissection order (:func:`factor_order`), the thread
         computes it too. Unknown values start nothing (the stage's validation reports them).
+    store : dict
+        The run's store for ``mesh`` (``RunContext.store(mesh)``), where the build is kept
+        until :func:`laplacian` joins it; without one nothing is started. Dropping the store
+        drops the build (a running thread cannot be stopped; its result is let go).
     """
-    if kind not in LAPLACIANS or solver not in SOLVERS or ordering not in ORDERINGS:
+    if store is None or kind not in LAPLACIANS or solver not in SOLVERS or ordering not in ORDERINGS:
         return
     if mesh.n_faces < PREFETCH_FACES:
         return
     with_order = wants_order(mesh, solver, ordering)
     with _LOCK:
-        if kind in _CACHE.get(mesh, {}) or kind in _PENDING.get(mesh, {}):
+        if ("laplacian", kind) in store or ("laplacian-pending", kind) in store:
             return
         vertices, faces = mesh.vertices, mesh.faces     # the thread must not hold the mesh itself
         box: dict = {}
@@ -221,7 +231,7 @@ def prefetch(mesh, kind: str = "intrinsic", solver: str = "auto", ordering: str 
                 box.clear()
 
         thread = threading.Thread(target=build, name=f"skelframe-laplacian-{kind}", daemon=True)
-        _PENDING.setdefault(mesh, {})[kind] = (thread, box)
+        store[("laplacian-pending", kind)] = (thread, box)
         thread.start()
 
 
@@ -239,19 +249,20 @@ def wants_order(mesh, solver: str, ordering: str) -> bool:
     return resolve_solver(solver) in FACTORING and uses_nested_dissection(mesh, ordering)
 
 
-def factor_order(mesh, kind: str, solver: str, ordering: str) -> np.ndarray | None:
-    """The elimination order to hand ``solver`` for ``laplacian(mesh, kind)``: the
+def factor_order(mesh, kind: str, solver: str, ordering: str, store: dict | None = None) -> np.ndarray | None:
+    """The elimination order to hand ``solver`` for ``laplacian(mesh, kind, store)``: the
     nested-dissection order when :func:`wants_order`, else None (the solver orders)."""
-    return laplacian_order(mesh, kind, ordering) if wants_order(mesh, solver, ordering) else None
+    return laplacian_order(mesh, kind, ordering, store) if wants_order(mesh, solver, ordering) else None
 
 
-def laplacian_order(mesh, kind: str = "intrinsic", ordering: str = "auto") -> np.ndarray | None:
-    """The elimination order ``ordering`` stands for on ``laplacian(mesh, kind)``.
+def laplacian_order(mesh, kind: str = "intrinsic", ordering: str = "auto",
+                    store: dict | None = None) -> np.ndarray | None:
+    """The elimination order ``ordering`` stands for on ``laplacian(mesh, kind, store)``.
 
     Nested dissection (:func:`ordering.nested_dissection`) of the matrix's own pattern, or
     None: "let the solver order it" (``ordering = "solver"``, or ``auto`` on meshes under
-    :data:`ORDER_FACES` faces). Computed once per mesh, in the prefetch thread when there
-    is one.
+    :data:`ORDER_FACES` faces). Computed once per ``store``, in the prefetch thread when
+    there is one.
 
     Returns
     -------
@@ -259,11 +270,11 @@ def laplacian_order(mesh, kind: str = "intrinsic", ordering: str = "auto") -> np
     """
     if not uses_nested_dissection(mesh, ordering):
         return None
-    L = laplacian(mesh, kind)           # joins a prefetch, which may bring the order too
-    per_mesh = _CACHE[mesh]
-    if (kind, "order") not in per_mesh:
-        per_mesh[(kind, "order")] = _nd_order(mesh.vertices, L)
-    return per_mesh[(kind, "order")]
+    store = {} if store is None else store
+    L = laplacian(mesh, kind, store)    # joins a prefetch, which may bring the order too
+    if ("laplacian-order", kind) not in store:
+        store[("laplacian-order", kind)] = _nd_order(mesh.vertices, L)
+    return store[("laplacian-order", kind)]
 
 
 def _nd_order(vertices, L) -> np.ndarray:
@@ -273,32 +284,25 @@ def _nd_order(vertices, L) -> np.ndarray:
     return nested_dissection(vertices, rows, cols)
 
 
-def discard(mesh) -> None:
-    """Forget what :func:`prefetch` started for ``mesh`` (the pipeline calls it when a repair
-    replaced the mesh). A running thread cannot be stopped; its result is dropped."""
-    with _LOCK:
-        _PENDING.pop(mesh, None)
-
-
-def _cached(mesh, kind: str):
+def _cached(mesh, kind: str, store: dict | None):
     if kind not in LAPLACIANS:
         raise ConfigError(f"laplacian must be one of {', '.join(LAPLACIANS)}, got {kind!r}")
-    per_mesh = _CACHE.setdefault(mesh, {})
+    store = {} if store is None else store
     with _LOCK:
-        pending = _PENDING.get(mesh, {}).pop(kind, None)
+        pending = store.pop(("laplacian-pending", kind), None)
     if pending is not None:
         thread, box = pending
         thread.join()
-        if "value" in box and kind not in per_mesh:
-            per_mesh[kind] = box["value"]
+        if "value" in box and ("laplacian", kind) not in store:
+            store[("laplacian", kind)] = box["value"]
             if "order" in box:
-                per_mesh[(kind, "order")] = box["order"]
-    if kind not in per_mesh:
+                store[("laplacian-order", kind)] = box["order"]
+    if ("laplacian", kind) not in store:
         if kind == "intrinsic":
-            per_mesh[kind] = _intrinsic_with_source(mesh.vertices, mesh.faces)
+            store[("laplacian", kind)] = _intrinsic_with_source(mesh.vertices, mesh.faces)
         else:
-            per_mesh[kind] = (cotangent_laplacian(mesh.vertices, mesh.faces), "cotangent")
-    return per_mesh[kind]
+            store[("laplacian", kind)] = (cotangent_laplacian(mesh.vertices, mesh.faces), "cotangent")
+    return store[("laplacian", kind)]
 
 
 def cholmod_available() -> bool:
@@ -532,24 +536,25 @@ def solve_dirichlet(L: sp.spmatrix, fixed: np.ndarray, values: np.ndarray,
 
 # -- factor once, solve many -------------------------------------------------------------------
 
-_SOLUTIONS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
 def _key(kind: str, solver: str, fixed: np.ndarray, values: np.ndarray, ordering: str) -> tuple:
     o = np.argsort(fixed, kind="stable")
-    return (kind, solver, ordering, np.asarray(fixed)[o].tobytes(),
+    return ("solution", kind, solver, ordering, np.asarray(fixed)[o].tobytes(),
             np.asarray(values, dtype=np.float64)[o].tobytes())
 
 
-def remember_solution(mesh, kind: str, solver: str, fixed, values, u: np.ndarray,
+def remember_solution(store: dict | None, kind: str, solver: str, fixed, values, u: np.ndarray,
                       ordering: str = "auto") -> None:
-    """Keep a raw solution so a later solve of the same problem on the same mesh reuses it
-    (the auto endpoint detector solves the harmonic field the field stage then asks for)."""
-    _SOLUTIONS.setdefault(mesh, {})[_key(kind, solver, fixed, values, ordering)] = u.copy()
+    """Keep a raw solution in the run's store of its mesh, so a later solve of the same problem
+    in the same run reuses it (the auto endpoint detector solves the harmonic field the field
+    stage then asks for). Without a store, nothing is kept."""
+    if store is not None:
+        store[_key(kind, solver, fixed, values, ordering)] = u.copy()
 
 
-def recall_solution(mesh, kind: str, solver: str, fixed, values, ordering: str = "auto") -> np.ndarray | None:
-    u = _SOLUTIONS.get(mesh, {}).get(_key(kind, solver, fixed, values, ordering))
+def recall_solution(store: dict | None, kind: str, solver: str, fixed, values,
+                    ordering: str = "auto") -> np.ndarray | None:
+    """The solution :func:`remember_solution` kept for this problem, or None."""
+    u = None if store is None else store.get(_key(kind, solver, fixed, values, ordering))
     return None if u is None else u.copy()
 
 

@@ -18,6 +18,9 @@ import networkx as nx
 __all__ = ["symmetry_axis", "branch_signature"]
 
 
+#: relative tolerance on branch extents that makes two branches alike (module docstring)
+DEFAULT_TOLERANCE = 0.4
+
 def _skip_chain(T: nx.Graph, u, parent):
     """Follow nodes of degree 2 (left where a loop was cut) to the next leaf or branching."""
     while T.degree(u) == 2:
@@ -71,7 +74,7 @@ def _classes(sigs: list, tol: float) -> list[list[int]]:
     return out
 
 
-def symmetry_axis(T: nx.Graph, head, f: dict, tol: float = 0.4) -> dict:
+def symmetry_axis(T: nx.Graph, head, f: dict, tol: float = DEFAULT_TOLERANCE) -> dict:
     """Algorithm 1: the arcs on the symmetry axis, from the head.
 
     Parameters

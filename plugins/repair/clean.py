@@ -270,6 +270,12 @@ class CleanRepair(RepairStage):
         self._check(isinstance(self.orient, bool), "orient", "true or false")
         self._check(self.keep in ("all", "largest"), "keep", '"all" or "largest"')
 
+    def suits(self, report):
+        """A closed connected surface with loose vertices or zero-area faces only needs
+        cleaning (1); on other broken meshes cleaning is a fallback that may not be enough
+        (0.5: a wrap, where registered, is preferred)."""
+        return 1.0 if report["closed_manifold"] and report["components"] == 1 else 0.5
+
     def run(self, mesh: Mesh):
         """Clean ``mesh``.
 

@@ -254,6 +254,11 @@ class WrapRepair(RepairStage):
         self._check(isinstance(self.faces, int) and not isinstance(self.faces, bool)
                     and (self.faces == 0 or self.faces >= 500), "faces", "0 or an integer >= 500")
 
+    def suits(self, report):
+        """Meshes of several parts, open or non-manifold ones: a wrap gives one closed
+        manifold (1). A closed connected surface needs no wrap (0)."""
+        return 0.0 if report["closed_manifold"] and report["components"] == 1 else 1.0
+
     def run(self, mesh: Mesh):
         """Wrap ``mesh``.
 

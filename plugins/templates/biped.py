@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from skelframe import hookimpl
+from skelframe.context import RunContext
 from skelframe.stages import Template
 
 from skelframe_plugins.toolkit.anatomy import SkeletonBuilder, bend_fraction, body_frame, detection_evidence, toward_surface
@@ -95,15 +96,13 @@ class BipedTemplate(Template):
         What to do with extremities no slot takes (ears, a trunk, extra limbs): leave them out
         (the artists' rigs in ../shared/data have no ear joints), or give each a chain of two
         joints (``ear_l``, ``ear_end_l``, ``appendage_01`` ...).
-    symmetry_tolerance : float
-        As for the embedder.
     """
 
     name = "biped"
 
     def __init__(self, back=0.3, spine_fractions=(0.33, 0.67), neck_fraction=0.3,
                  head_fraction=0.6, elbow_fraction=0.45, knee_fraction=0.5, end_joints=False, head_end=False,
-                 extras="none", symmetry_tolerance=0.4):
+                 extras="none"):
         self.back = back
         self.end_joints = end_joints
         self.head_end = head_end
@@ -113,7 +112,6 @@ class BipedTemplate(Template):
         self.head_fraction = head_fraction
         self.elbow_fraction = elbow_fraction
         self.knee_fraction = knee_fraction
-        self.symmetry_tolerance = symmetry_tolerance
 
     def validate(self):
         self._check(is_number(self.back, 0, 1), "back", "a number in [0, 1]")
@@ -126,18 +124,16 @@ class BipedTemplate(Template):
         self._check(isinstance(self.end_joints, bool), "end_joints", "true or false")
         self._check(isinstance(self.head_end, bool), "head_end", "true or false")
         self._check(self.extras in ("none", "chains"), "extras", '"none" or "chains"')
-        self._check(is_number(self.symmetry_tolerance, 0, 2), "symmetry_tolerance", "a number in [0, 2]")
 
-    @classmethod
-    def match(cls, mesh, field, graph, skeleton):
-        body = analyse_graph(mesh, field, graph)
+    def match(self, mesh, field, graph, skeleton, context=None):
+        body = analyse_graph(mesh, field, graph, RunContext.ensure(context).store(graph))
         ev = detection_evidence(body)
         if "dot_hips" not in ev:
             return 0.0, ev
         return 1.0 - min(ev["dot_hips"], ev["dot_shoulders"]), ev
 
-    def run(self, mesh, field, graph, skeleton):
-        body = analyse_graph(mesh, field, graph, self.symmetry_tolerance)
+    def run(self, mesh, field, graph, skeleton, context=None):
+        body = analyse_graph(mesh, field, graph, RunContext.ensure(context).store(graph))
         tr = Trunk(body, "biped")
         up = body.pos[tr.E.node] - body.pos[tr.B.node]
         fwd, facing_from = facing(tr, up, mesh)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from skelframe import hookimpl
+from skelframe.context import RunContext
 from skelframe.stages import Template
 
 from skelframe_plugins.toolkit.anatomy import (SkeletonBuilder, bend_fraction, body_frame, detection_evidence,
@@ -82,15 +83,13 @@ class QuadrupedTemplate(Template):
         What to do with extremities no slot takes (ears, a trunk, extra limbs): leave them out
         (the artists' rigs in ../shared/data have no ear joints), or give each a chain of two
         joints (``ear_l``, ``ear_end_l``, ``appendage_01`` ...).
-    symmetry_tolerance : float
-        As for the embedder.
     """
 
     name = "quadruped"
 
     def __init__(self, back=0.55, hips_back=0.25, spine_fractions=(0.2, 0.4, 0.6), neck_fraction=0.3,
                  head_fraction=0.5, tail_joints=3, leg_top=0.85, pelvis_fraction=0.2, end_joints=False,
-                 extras="none", symmetry_tolerance=0.4):
+                 extras="none"):
         self.extras = extras
         self.back = back
         self.hips_back = hips_back
@@ -101,7 +100,6 @@ class QuadrupedTemplate(Template):
         self.neck_fraction = neck_fraction
         self.head_fraction = head_fraction
         self.tail_joints = tail_joints
-        self.symmetry_tolerance = symmetry_tolerance
 
     def validate(self):
         for p in ("back", "hips_back", "leg_top"):
@@ -114,18 +112,16 @@ class QuadrupedTemplate(Template):
             self._check(v == "auto" or is_number(v, 0, 1, True, True), p, '"auto" or a number in (0, 1)')
         self._check(is_int(self.tail_joints, 1, 12), "tail_joints", "an integer 1-12")
         self._check(self.extras in ("none", "chains"), "extras", '"none" or "chains"')
-        self._check(is_number(self.symmetry_tolerance, 0, 2), "symmetry_tolerance", "a number in [0, 2]")
 
-    @classmethod
-    def match(cls, mesh, field, graph, skeleton):
-        body = analyse_graph(mesh, field, graph)
+    def match(self, mesh, field, graph, skeleton, context=None):
+        body = analyse_graph(mesh, field, graph, RunContext.ensure(context).store(graph))
         ev = detection_evidence(body)
         if "dot_hips" not in ev:
             return 0.0, ev
         return min(ev["dot_hips"], ev["dot_shoulders"]), ev
 
-    def run(self, mesh, field, graph, skeleton):
-        body = analyse_graph(mesh, field, graph, self.symmetry_tolerance)
+    def run(self, mesh, field, graph, skeleton, context=None):
+        body = analyse_graph(mesh, field, graph, RunContext.ensure(context).store(graph))
         tr = Trunk(body, "quadruped")
         fr = body_frame(floor_normal(tr, body), body.pos[tr.E.node] - body.pos[tr.B.node])
         sk = SkeletonBuilder()

@@ -11,6 +11,7 @@ import numpy as np
 
 from skelframe import hookimpl
 from skelframe.errors import StageError
+from skelframe.context import RunContext
 from skelframe.stages import Template
 
 from skelframe_plugins.toolkit.anatomy import SkeletonBuilder, detection_evidence, limb_line, sample_path
@@ -37,33 +38,28 @@ class RadialTemplate(Template):
         Joints per arm (evenly spaced along its centre line, the last near the tip).
     head_joints : int
         Joints between the body and the head tip.
-    symmetry_tolerance : float
-        As for the embedder.
     """
 
     name = "radial"
 
-    def __init__(self, arm_joints=4, head_joints=1, symmetry_tolerance=0.4):
+    def __init__(self, arm_joints=4, head_joints=1):
         self.arm_joints = arm_joints
         self.head_joints = head_joints
-        self.symmetry_tolerance = symmetry_tolerance
 
     def validate(self):
         for p, lo in (("arm_joints", 1), ("head_joints", 0)):
             self._check(is_int(getattr(self, p), lo, 20), p, f"an integer {lo}-20")
-        self._check(is_number(self.symmetry_tolerance, 0, 2), "symmetry_tolerance", "a number in [0, 2]")
 
-    @classmethod
-    def match(cls, mesh, field, graph, skeleton):
-        body = analyse_graph(mesh, field, graph)
+    def match(self, mesh, field, graph, skeleton, context=None):
+        body = analyse_graph(mesh, field, graph, RunContext.ensure(context).store(graph))
         ev = detection_evidence(body)
         rc = radial_class(body)
         ev["radial_class"] = len(rc[1]) if rc else 0
         # more than two like limbs around one node, and not a biped/quadruped's two girdles
         return (1.0 if rc and ev.get("girdles", 0) < 2 else 0.0), ev
 
-    def run(self, mesh, field, graph, skeleton):
-        body = analyse_graph(mesh, field, graph, self.symmetry_tolerance)
+    def run(self, mesh, field, graph, skeleton, context=None):
+        body = analyse_graph(mesh, field, graph, RunContext.ensure(context).store(graph))
         rc = radial_class(body)
         if rc is None:
             raise StageError("radial template: no symmetry class of more than two branches "

@@ -7,7 +7,6 @@ along any path of arcs.
 """
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass, field
 
 import networkx as nx
@@ -18,7 +17,7 @@ from skelframe.errors import StageError
 from skelframe_plugins.lib.contacts import unglue_contacts
 from skelframe_plugins.lib.contours import arc_centres, contour_centre
 from skelframe_plugins.lib.graph_filter import break_loops
-from skelframe_plugins.lib.symmetry import symmetry_axis
+from skelframe_plugins.lib.symmetry import DEFAULT_TOLERANCE, symmetry_axis
 
 __all__ = ["BodyGraph", "analyse_graph", "arc_end_level"]
 
@@ -135,21 +134,34 @@ def _virtual(mesh, values, e, node, fallback) -> np.ndarray:
     return fallback.copy() if c is None else c
 
 
-_ANALYSES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-
-
-def analyse_graph(mesh, field, cg, symmetry_tolerance: float = 0.4) -> BodyGraph:
+def analyse_graph(mesh, field, cg, store: dict | None = None) -> BodyGraph:
     """Cut loops, find the symmetry axis, embed nodes and virtual nodes (sections 3.1-3.3).
 
-    The result is computed once per (graph, mesh, field, tolerance) and shared: the embedder
-    and every template's ``match`` and ``run`` ask for the same analysis. Treat it as
-    read-only.
+    Parameters
+    ----------
+    mesh : skelframe.artifacts.Mesh
+    field : skelframe.artifacts.ScalarField
+    cg : skelframe.artifacts.ContourGraph
+        The filtered graph. The symmetry search uses the tolerance the graph builder chose
+        the graph with (``cg.info["symmetry_tolerance"]``; the library's default when the
+        builder does not say), so every stage sees the same axis.
+    store : dict, optional
+        The run's store for ``cg`` (``RunContext.store(graph)``): the analysis is computed
+        once per (mesh, field) there and shared by the embedder and every template's
+        ``match`` and ``run``. Without one it is computed for this call.
+
+    Returns
+    -------
+    BodyGraph
+        Shared between the stages of a run: treat it as read-only.
     """
-    key = (id(mesh), id(field), float(symmetry_tolerance))
-    per_graph = _ANALYSES.setdefault(cg, {})
-    if key not in per_graph:
-        per_graph[key] = _analyse(mesh, field, cg, symmetry_tolerance)
-    return per_graph[key]
+    tol = float(cg.info.get("symmetry_tolerance", DEFAULT_TOLERANCE))
+    if store is None:
+        return _analyse(mesh, field, cg, tol)
+    key = ("body-graph", mesh, field)
+    if key not in store:
+        store[key] = _analyse(mesh, field, cg, tol)
+    return store[key]
 
 
 def _analyse(mesh, field, cg, symmetry_tolerance: float) -> BodyGraph:

@@ -25,10 +25,12 @@ How the comparison is kept fair
   with it), the repair report, and, in its recorded config, the detection run's repair and
   endpoint tables: both are deterministic, so ``skelframe run MESH --config`` on that
   ``skeleton.json`` repeats the variant from the input file.
-* **Timings are cold.** Each variant runs on its own copy of the mesh, so none profits from
-  the Laplacian, heat factorisation or edge adjacency another variant cached on the mesh
-  object (those caches are keyed by the object). The detection run's load, repair and
-  endpoint times are reported once, apart.
+* **Timings are cold.** Each variant is its own pipeline run, and what stages share (the
+  Laplacian, the heat factorisation, the graph analysis) lives on that run's context
+  (:class:`skelframe.context.RunContext`), so no variant profits from another's set-up.
+  Only the mesh's own connectivity (edges, adjacency), built on first use and kept by the
+  immutable mesh, is shared: the detection run builds it, so every variant finds it built.
+  The detection run's load, repair and endpoint times are reported once, apart.
 * **A failing variant is a result.** Any exception a stage raises while a variant runs is
   caught and shown in the report with the stage it happened in; only bad command-line input
   (unknown field, bad parameter, unreadable mesh or truth) stops the command, before any
@@ -352,12 +354,6 @@ def _one_line(exc: BaseException) -> str:
 # ---------------------------------------------------------------------------------------
 # running
 # ---------------------------------------------------------------------------------------
-def _fresh(mesh: Mesh) -> Mesh:
-    """A copy of ``mesh`` without its cached connectivity (and without the plugins' caches,
-    which are keyed by the object): each variant pays for its own set-up."""
-    return Mesh(mesh.vertices, mesh.faces, path=mesh.path)
-
-
 def compare(mesh: Mesh, head: int, outdir: str | Path, variants: list[Variant], base: dict,
             truth=None, truth_path: str | None = None, registry: Registry | None = None,
             progress: Progress | None = None, load_seconds: float = 0.0,
@@ -414,7 +410,7 @@ def compare(mesh: Mesh, head: int, outdir: str | Path, variants: list[Variant], 
     tracker = _StageTracker()
     with progress.step("detecting the endpoints (one run of the base config)"):
         try:
-            det = det_pipe.run(_fresh(mesh), head, progress=tracker)
+            det = det_pipe.run(mesh, head, progress=tracker)
         except SkelframeError as exc:
             raise SkelframeError(f"the endpoint detection run failed in {tracker.current}: {exc}") from None
     repaired = det.work_mesh is not det.mesh
@@ -506,7 +502,7 @@ def _run_variant(var: Variant, run_mesh: Mesh, head: int, work_ids: list[int], r
     try:
         pipe = Pipeline(cfg, registry=registry)
         stage = None
-        res = pipe.run(_fresh(run_mesh), head, progress=tracker)
+        res = pipe.run(run_mesh, head, progress=tracker)
         if redress is not None:
             stage = "pipeline"
             res = replace(res, mesh=redress["mesh"],
