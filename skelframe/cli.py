@@ -88,6 +88,7 @@ def _cmd_run(args) -> int:
     from .picking import resolve_vertex, resolve_vertices
     from .pipeline import Pipeline, ensure_writable_dir
     from .progress import Progress
+    from .registry import get_registry
 
     config = load_config(args.config) if args.config else {}
     cli: dict = {}
@@ -97,11 +98,11 @@ def _cmd_run(args) -> int:
         cli["export"] = {"formats": args.export}
     config = merge(config, cli)
     config = apply_overrides(config, args.overrides)
-    manual = args.endpoints is not None and args.endpoints.strip() != "auto"
-    if args.endpoints is not None and not manual:
+    given = args.endpoints is not None and args.endpoints.strip() != "auto"
+    if args.endpoints is not None and not given:
         config = merge(config, {"endpoints": {"name": "auto"}})
-    if manual:
-        config = merge(config, {"endpoints": {"name": "manual"}})
+    if given:
+        config = merge(config, {"endpoints": {"name": get_registry().vertex_detector()}})
     pipe = Pipeline(config)  # unknown stages and parameters fail here, before any work
     out = Path(args.out)
     ensure_writable_dir(out, create=False)   # made only when the outputs are ready
@@ -111,9 +112,9 @@ def _cmd_run(args) -> int:
     mesh = load_mesh(args.mesh)
     load_s = time.perf_counter() - t0
     head = resolve_vertex(mesh, args.head, "head")
-    if manual:
+    if given:
         verts = resolve_vertices(mesh, args.endpoints)
-        config = merge(pipe.config, {"endpoints": {"name": "manual", "vertices": verts}})
+        config = merge(pipe.config, {"endpoints": {"name": pipe.registry.vertex_detector(), "vertices": verts}})
         pipe = Pipeline(config, registry=pipe.registry)
     progress.say(f"{mesh.path}: {mesh.n_vertices} vertices, {mesh.n_faces} faces; head {head}")
     result = pipe.run(mesh, head, progress=progress, load_seconds=load_s)
@@ -151,6 +152,8 @@ def _cmd_eval(args) -> int:
     from .tools.evaluation import evaluate_files, format_report
 
     report = evaluate_files(args.pred, args.truth, args.mesh)
+    for warning in report.get("warnings", []):  # one line each, on stderr; the figures still print
+        print(f"warning: {warning}", file=sys.stderr)
     if args.json:
         import json
         print(json.dumps(report, indent=1))

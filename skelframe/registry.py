@@ -110,6 +110,15 @@ class Registry:
             avail = ", ".join(self.names(kind)) or "none"
             raise ConfigError(f"unknown {kind} stage {name!r}; available: {avail}") from None
 
+    def vertex_detector(self) -> str:
+        """The name of the endpoint detector that takes user-given vertices (its class says
+        ``takes_vertices``; the first by name if several), or a ConfigError if none is."""
+        for name in self.names("endpoints"):
+            if getattr(self.info("endpoints", name).cls, "takes_vertices", False):
+                return name
+        raise ConfigError("no installed endpoint detector takes given vertices (is the manual "
+                          "detector blocked?); use endpoints.name = \"auto\"")
+
     def create(self, kind: str, name: str, params: dict | None = None) -> Stage:
         """Instantiate and validate a stage; unknown parameters are a ConfigError."""
         info = self.info(kind, name)

@@ -119,6 +119,9 @@ class EndpointDetector(Stage):
     """
 
     kind = "endpoints"
+    #: True for a detector whose ``vertices`` parameter takes the extremities a user names
+    #: (``--endpoints 12;40;97`` on the command line, the fixed endpoints of ``compare``)
+    takes_vertices: ClassVar[bool] = False
 
     def run(self, mesh, head):  # pragma: no cover - interface
         raise NotImplementedError

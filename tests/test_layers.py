@@ -138,3 +138,22 @@ def test_blocking_the_harmonic_stage_removes_it():
     assert out.returncode == 0, out.stderr
     loaded = out.stdout.strip().splitlines()[-1]
     assert "skelframe_plugins.fields.harmonic" not in loaded and "skelframe_plugins.fields.geodesic" in loaded
+
+
+def test_the_core_names_no_concrete_stage():
+    # the pipeline, the CLI and the registry reach stages through their interfaces only; the
+    # default config (data, in config.py) and the contract suite's example runs may name them
+    from skelframe.registry import get_registry
+
+    reg = get_registry()
+    builtin = {i.name for k in reg.kinds() for i in reg.infos(k) if i.source == "built-in"}
+    builtin -= {"auto", "none"}       # the config's words for "let skelframe choose" / "skip"
+    allowed = {"config.py", "testing.py", "_examples.py"}
+    found = []
+    for path in sorted(CORE.glob("*.py")):
+        if path.name in allowed:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and node.value in builtin:
+                found.append(f"{path.name}:{node.lineno} {node.value!r}")
+    assert not found, "the core names stages: " + ", ".join(found)

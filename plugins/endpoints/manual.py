@@ -64,6 +64,7 @@ class ManualEndpoints(EndpointDetector):
     """User-chosen extremity vertices; Dirichlet values = surface distance from the head."""
 
     name = "manual"
+    takes_vertices = True
 
     def __init__(self, vertices: list | tuple = ()):
         # stored as given (scikit-learn rule), so get_params() round-trips; an immutable

@@ -493,7 +493,8 @@ def _run_variant(var: Variant, run_mesh: Mesh, head: int, work_ids: list[int], r
 
     oc = VariantOutcome(var)
     t0 = time.perf_counter()
-    over = {"endpoints": {"name": "manual", "vertices": list(work_ids)}, "export": {"formats": ["json"]}}
+    over = {"endpoints": {"name": registry.vertex_detector(), "vertices": list(work_ids)},
+            "export": {"formats": ["json"]}}
     if redress is not None:
         over["repair"] = {"name": "none"}
     cfg = merge(var.config, over)
@@ -865,7 +866,7 @@ def run_from_args(args) -> int:
     head = resolve_vertex(mesh, args.head, "head")
     if args.endpoints is not None and args.endpoints.strip() != "auto":
         verts = resolve_vertices(mesh, args.endpoints)
-        base = merge(base, {"endpoints": {"name": "manual", "vertices": verts}})
+        base = merge(base, {"endpoints": {"name": registry.vertex_detector(), "vertices": verts}})
     progress = Progress()
     progress.say(f"{mesh.path}: {mesh.n_vertices} vertices, {mesh.n_faces} faces; head {head}; "
                  f"{len(variants)} variants")
