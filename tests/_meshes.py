@@ -3,6 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
+# the synthetic creatures of the contract checks (skelframe.testing) live in the package
+from skelframe._examples import capsule as _capsule, implicit_surface, octopus  # noqa: F401
+
 
 def voxel_surface(solid: np.ndarray, seed: int = 0, jitter: float = 0.05):
     """Boundary of a union of unit voxels, triangulated, vertices jittered.
@@ -102,42 +105,6 @@ def level_set_components(faces: np.ndarray, values: np.ndarray, t: float) -> int
     pairs = np.array(pairs).reshape(-1, 2)
     g = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(ids),) * 2)
     return int(connected_components(g, directed=False)[0])
-
-
-def implicit_surface(sdf, lo, hi, res: int = 64):
-    """Closed surface of ``sdf < 0`` by marching cubes on a ``res``-cube grid over [lo, hi]."""
-    from skimage.measure import marching_cubes
-
-    axes = [np.linspace(lo[i], hi[i], res) for i in range(3)]
-    X, Y, Z = np.meshgrid(*axes, indexing="ij")
-    vol = sdf(np.stack([X, Y, Z], axis=-1))
-    # a level no sample equals keeps marching cubes' output manifold
-    verts, faces, _, _ = marching_cubes(vol, level=1e-7, spacing=tuple((hi[i] - lo[i]) / (res - 1) for i in range(3)))
-    return verts + np.asarray(lo, float), faces[:, ::-1].astype(np.int64)
-
-
-def _capsule(p, a, b, r):
-    ab = b - a
-    t = np.clip(((p - a) @ ab) / (ab @ ab), 0, 1)
-    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1) - r
-
-
-def octopus(arms: int = 8, res: int = 72):
-    """A body with a head on top and ``arms`` tentacles spread evenly around it.
-
-    Returns vertices (n, 3), faces (m, 3) and the id of the top vertex (the head).
-    """
-    def sdf(p):
-        d = np.linalg.norm(p - np.array([0, 0, 0.35]), axis=-1) - 0.45      # head/mantle
-        d = np.minimum(d, np.linalg.norm(p, axis=-1) - 0.5)                 # body
-        for k in range(arms):
-            a = 2 * np.pi * k / arms + 0.1
-            tip = np.array([1.6 * np.cos(a), 1.6 * np.sin(a), -0.7])
-            d = np.minimum(d, _capsule(p, np.array([0.3 * np.cos(a), 0.3 * np.sin(a), -0.25]), tip, 0.13))
-        return d
-
-    v, f = implicit_surface(sdf, (-1.9, -1.9, -1.0), (1.9, 1.9, 1.0), res)
-    return v, f, int(np.argmax(v[:, 2]))
 
 
 def knock_kneed(res: int = 72):

@@ -76,3 +76,18 @@ def test_blocking_the_plugin_by_name(installed, tmp_path):
     env = dict(installed, SKELFRAME_BLOCK_PLUGINS="studio_example")
     proc = _skelframe(env, "plugins")
     assert "joints-csv" not in proc.stdout
+
+
+def test_the_package_s_own_contract_tests_pass(installed, tmp_path):
+    # what a studio's CI does: its tests call skelframe.testing on its stages; run from a
+    # copy of the tests alone, so the stages come from the installed package
+    import shutil
+
+    shutil.copytree(PLUGIN / "tests", tmp_path / "tests")
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-v", "-p", "no:cacheprovider", "-p", "no:dash",
+                           "tests"], cwd=tmp_path, capture_output=True, text=True, env=installed, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
+    for check in ("check_params_round_trip", "check_output_types", "check_deterministic",
+                  "check_rejects_nonsense_parameters", "check_bad_input_is_a_clear_error"):
+        assert f"test_contract[template:bird-{check}] PASSED" in proc.stdout
+    assert "test_contract[exporter:joints-csv-check_deterministic] PASSED" in proc.stdout

@@ -28,6 +28,17 @@ class BirdTemplate(Template):
                     and 0 <= self.back <= 1, "back", "a number in [0, 1]")
 
     @classmethod
+    def example_inputs(cls):
+        """What the contract checks (``skelframe.testing``) run the template on: the fox.
+
+        ``match`` keeps the template out of ``--template auto`` (score 0), which would
+        otherwise send the checks to a radial octopus, where no bird's two girdles are.
+        """
+        from skelframe.testing import quadruped_inputs
+
+        return quadruped_inputs()
+
+    @classmethod
     def match(cls, mesh, field, graph, skeleton):
         # a studio template may stay out of --template auto and be asked for by name
         return 0.0, {"auto": False}

@@ -16,8 +16,10 @@ class JointsCsvExporter(Exporter):
         self.delimiter = delimiter
 
     def validate(self):
-        self._check(isinstance(self.delimiter, str) and len(self.delimiter) == 1,
-                    "delimiter", "a single character")
+        # a quote or a line break as delimiter would write rows no CSV reader splits back
+        self._check(isinstance(self.delimiter, str) and len(self.delimiter) == 1
+                    and self.delimiter not in '"\r\n', "delimiter",
+                    "a single character other than a quote or a line break")
 
     def write(self, result, path):
         sk = result.skeleton
