@@ -1,7 +1,13 @@
-"""Mesh input through open3d, into :class:`skelframe.artifacts.Mesh`, coordinates untouched."""
+"""Mesh input into :class:`skelframe.artifacts.Mesh`, coordinates and vertex order untouched.
+
+OBJ and OFF are parsed here, glTF / GLB with pygltflib and numpy, PLY with numpy (open3d for
+the PLY variants the fast path does not take), STL with open3d.
+"""
 from __future__ import annotations
 
 import os
+import struct
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -34,8 +40,12 @@ def load_mesh(path: str | Path) -> Mesh:
     Returns
     -------
     Mesh
-        ``vertices (n, 3) float64`` and ``faces (m, 3) int64`` as stored in the file
-        (glTF node transforms are applied by the reader, as a viewer would).
+        ``vertices (n, 3) float64`` and ``faces (m, 3) int64`` as stored in the file: vertex
+        ``i`` is the file's vertex ``i``. A glTF / GLB file gives the triangle primitives of
+        its default scene merged in file order (mesh instances in the order of the file's
+        ``nodes``, each mesh's primitives in order, each primitive's ``POSITION`` accessor in
+        order, unreferenced vertices included), every instance placed by its node's world
+        transform as a viewer would (skins are not applied); see :func:`_read_gltf`.
 
     Raises
     ------
@@ -63,6 +73,8 @@ def load_mesh(path: str | Path) -> Mesh:
         v, f = _read_obj(p)
     elif ext == ".off":
         v, f = _read_off(p)
+    elif ext in (".glb", ".gltf"):
+        v, f = _read_gltf(p, ext)
     else:
         v, f = _read_open3d(p, ext)
     mesh = Mesh(v, f, path=str(p))
@@ -348,6 +360,402 @@ def _arrays(verts: list, faces: list) -> tuple[np.ndarray, np.ndarray]:
     except OverflowError:  # an index beyond int64: out of range by any measure
         f = np.full((len(faces), 3), -1, dtype=np.int64)
     return v, f
+
+
+# -- glTF / GLB -------------------------------------------------------------------------------
+# Read with pygltflib (the JSON schema) and numpy (the binary data) rather than open3d: open3d
+# reads glTF through assimp, which renumbers the vertices in order of first use by the faces
+# and drops the unreferenced ones, so ``--head 148`` picked in a DCC named another vertex (on
+# the fox, one low on the body instead of the middle of the head). The GLB container is split
+# here rather than by pygltflib, whose loader fails on truncated or damaged files with struct /
+# Unicode errors and warnings on stderr; every index, offset and length in the file is checked
+# before numpy reads a byte.
+
+_GLB_JSON, _GLB_BIN = 0x4E4F534A, 0x004E4942
+_COMPONENTS = {5120: "i1", 5121: "u1", 5122: "i2", 5123: "u2", 5125: "u4", 5126: "f4"}
+_WIDTHS = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
+_NORMALIZED = {"i1": 127.0, "u1": 255.0, "i2": 32767.0, "u2": 65535.0}
+_COMPRESSED = {"KHR_draco_mesh_compression": "Draco", "EXT_meshopt_compression": "meshopt"}
+_TRIANGLE_MODES = (4, 5, 6)       # triangles, strip, fan; 0-3 are points and lines
+_MAX_SPARSE_COUNT = 1 << 24       # an accessor made of zeros plus substitutions: a sane bound
+
+
+def _read_gltf(p: Path, ext: str) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and triangles of a glTF 2.0 file (``.gltf`` JSON or ``.glb`` binary).
+
+    The default scene (``scene``, else the first; without scenes every root node; without
+    nodes every mesh, untransformed) is walked from its root nodes. Each node with a mesh
+    adds one instance of it, placed by the node's world transform (its ``matrix`` or
+    ``translation`` / ``rotation`` / ``scale``, composed with its ancestors'), skinned meshes
+    included (the skin itself is not applied). Instances come in the order of the file's
+    ``nodes`` array, primitives in their order in the mesh, vertices in the order of their
+    ``POSITION`` accessor, unreferenced ones included; triangle strips and fans are
+    triangulated, points and lines skipped. Buffers come from the GLB's binary chunk,
+    base64 ``data:`` URIs or files next to the ``.gltf``. Positions may be float or (with
+    ``KHR_mesh_quantization``) integers, normalised or not; sparse accessors are applied.
+    Draco and meshopt compression are refused with a one-line error. Binary or JSON is told
+    by the content, whatever the extension says.
+    """
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise MeshError(f"{p}: cannot read ({exc.strerror or exc})") from None
+    # by content, as viewers do: a binary glTF named .gltf, or a JSON one named .glb, still reads
+    glb = data[:4] == b"glTF" or (ext == ".glb" and data.lstrip()[:1] != b"{")
+    kind = "GLB" if glb else "glTF"
+    binary = None
+    if glb:
+        text, binary = _glb_chunks(p, data)
+    else:
+        try:
+            text = data.decode("utf-8-sig")
+        except UnicodeDecodeError:
+            raise MeshError(f"{p}: not a glTF file (not UTF-8 JSON text)") from None
+    try:
+        import pygltflib
+    except ImportError as exc:
+        raise MeshError(f"pygltflib cannot be imported ({exc}); run 'make install' or see README") from None
+    import json
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            doc = pygltflib.GLTF2.gltf_from_json(text)
+    except json.JSONDecodeError as exc:
+        raise MeshError(f"{p}: not a readable {kind} file (bad JSON, line {exc.lineno} column "
+                        f"{exc.colno}: {exc.msg})") from None
+    except RecursionError:
+        raise MeshError(f"{p}: not a readable {kind} file (JSON nested too deeply)") from None
+    except Exception as exc:  # noqa: BLE001 - dataclasses-json fails in many ways on a wrong schema
+        raise MeshError(f"{p}: not a readable {kind} file (malformed glTF JSON: {_short(exc)})") from None
+    if not isinstance(doc, pygltflib.GLTF2):
+        raise MeshError(f"{p}: not a readable {kind} file (the JSON is not a glTF document)")
+    reader = _GltfReader(p, doc, binary, pygltflib)
+    try:
+        return reader.read()
+    except (TypeError, ValueError, AttributeError, KeyError, IndexError, OverflowError) as exc:
+        # a value of the wrong type somewhere the checks below did not look
+        raise MeshError(f"{p}: malformed {kind} file ({_short(exc)})") from None
+
+
+def _short(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
+def _glb_chunks(p: Path, data: bytes) -> tuple[str, bytes | None]:
+    """The JSON text and the binary chunk (or None) of a GLB container."""
+    if len(data) < 12 or data[:4] != b"glTF":
+        raise MeshError(f"{p}: not a GLB file (it does not start with 'glTF')")
+    version, length = struct.unpack_from("<II", data, 4)
+    if version != 2:
+        raise MeshError(f"{p}: GLB version {version}; only glTF 2.0 is supported")
+    if length > len(data):
+        raise MeshError(f"{p}: truncated GLB (the header declares {length} bytes, the file has {len(data)})")
+    chunks, pos = [], 12
+    while pos + 8 <= length:
+        size, ctype = struct.unpack_from("<II", data, pos)
+        pos += 8
+        if pos + size > length:
+            raise MeshError(f"{p}: truncated GLB (a chunk of {size} bytes runs past the end of the file)")
+        chunks.append((ctype, data[pos:pos + size]))
+        pos += size
+    if not chunks or chunks[0][0] != _GLB_JSON:
+        raise MeshError(f"{p}: malformed GLB (its first chunk is not the JSON chunk)")
+    try:   # padded with spaces, as the format says, or with zeros, as some writers do
+        text = chunks[0][1].rstrip(b" \t\r\n\0").decode("utf-8")
+    except UnicodeDecodeError:
+        raise MeshError(f"{p}: malformed GLB (its JSON chunk is not UTF-8 text)") from None
+    binary = next((c for t, c in chunks[1:] if t == _GLB_BIN), None)
+    return text, binary
+
+
+class _GltfReader:
+    """One glTF document: checks every reference, reads the accessors with numpy."""
+
+    def __init__(self, path: Path, doc, binary: bytes | None, pygltflib):
+        self.path, self.doc, self.binary, self.g = path, doc, binary, pygltflib
+        self.buffers: dict[int, bytes] = {}
+
+    def fail(self, message: str):
+        raise MeshError(f"{self.path}: {message}")
+
+    # -- the document's arrays and values ---------------------------------------------------
+    def array(self, name: str) -> list:
+        value = getattr(self.doc, name, None)
+        if value is None:
+            return []
+        if not isinstance(value, list):
+            self.fail(f"malformed glTF ('{name}' is not an array)")
+        return value
+
+    def item(self, name: str, index, cls, what: str):
+        items = self.array(name)
+        if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(items):
+            self.fail(f"{what} refers to {name} {index!r}, which does not exist ({len(items)} in the file)")
+        obj = items[index]
+        if not isinstance(obj, cls):
+            self.fail(f"malformed glTF ({name} {index} is not an object)")
+        return obj
+
+    def integer(self, value, what: str, default: int | None = None, minimum: int = 0) -> int:
+        if value is None and default is not None:
+            return default
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            self.fail(f"{what} must be an integer >= {minimum}, got {value!r}")
+        return value
+
+    def numbers(self, value, n: int, what: str) -> np.ndarray:
+        ok = isinstance(value, list) and len(value) == n and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)
+        out = np.array(value, dtype=np.float64) if ok else None
+        if out is None or not np.all(np.isfinite(out)):
+            self.fail(f"{what} must be {n} finite numbers, got {value!r}")
+        return out
+
+    # -- the scene ---------------------------------------------------------------------------
+    def read(self) -> tuple[np.ndarray, np.ndarray]:
+        doc = self.doc
+        version = str(getattr(doc.asset, "version", "2.0") or "2.0")
+        if not version.startswith("2"):
+            self.fail(f"glTF version {version}; only glTF 2.0 is supported")
+        required = self.array("extensionsRequired")
+        for ext, label in _COMPRESSED.items():
+            if ext in required:
+                self.fail(f"{label}-compressed glTF ({ext}), which skelframe does not read; "
+                          f"decompress it first (e.g. 'gltf-transform copy IN OUT')")
+        verts, faces, offset = [], [], 0
+        for mesh_index, matrix in self.instances():
+            mesh = self.item("meshes", mesh_index, self.g.Mesh, "a node")
+            prims = mesh.primitives if mesh.primitives is not None else []
+            if not isinstance(prims, list):
+                self.fail(f"malformed glTF (mesh {mesh_index}'s primitives are not an array)")
+            for k, prim in enumerate(prims):
+                where = f"mesh {mesh_index} primitive {k}"
+                if not isinstance(prim, self.g.Primitive):
+                    self.fail(f"malformed glTF ({where} is not an object)")
+                got = self.primitive(prim, where)
+                if got is None:
+                    continue
+                v, tri = got
+                if matrix is not None:
+                    v = v @ matrix[:3, :3].T + matrix[:3, 3]
+                verts.append(v)
+                faces.append(tri + offset)
+                offset += len(v)
+        if not verts:
+            self.fail("no triangle mesh in the glTF scene")
+        return np.concatenate(verts), np.concatenate(faces)
+
+    def instances(self) -> list[tuple[int, np.ndarray | None]]:
+        """(mesh index, world matrix or None for identity) per node, in the order of ``nodes``."""
+        nodes = self.array("nodes")
+        if not nodes:
+            return [(i, None) for i in range(len(self.array("meshes")))]
+        scenes = self.array("scenes")
+        if scenes:
+            index = self.doc.scene if self.doc.scene is not None else 0
+            scene = self.item("scenes", index, self.g.Scene, "'scene'")
+            roots = scene.nodes if scene.nodes is not None else []
+            if not isinstance(roots, list):
+                self.fail(f"malformed glTF (scene {index}'s nodes are not an array)")
+        else:
+            kids = set()
+            for node in nodes:
+                if isinstance(node, self.g.Node) and isinstance(node.children, list):
+                    kids.update(c for c in node.children if isinstance(c, int))
+            roots = [i for i in range(len(nodes)) if i not in kids]
+        world: dict[int, np.ndarray | None] = {}
+        stack = [(r, None, "the scene") for r in reversed(roots)]
+        while stack:
+            i, parent, what = stack.pop()
+            node = self.item("nodes", i, self.g.Node, what)
+            if i in world:      # a node with two parents, or a cycle: the first place wins
+                continue
+            local = self.local_matrix(node, i)
+            m = local if parent is None else (parent if local is None else parent @ local)
+            world[i] = m
+            children = node.children if node.children is not None else []
+            if not isinstance(children, list):
+                self.fail(f"malformed glTF (node {i}'s children are not an array)")
+            stack.extend((c, m, f"node {i}") for c in reversed(children))
+        out = []
+        for i in sorted(world):
+            mesh = nodes[i].mesh
+            if mesh is not None:
+                self.item("meshes", mesh, self.g.Mesh, f"node {i}")
+                out.append((mesh, world[i]))
+        return out
+
+    def local_matrix(self, node, i: int) -> np.ndarray | None:
+        if node.matrix is not None:
+            m = self.numbers(node.matrix, 16, f"node {i}'s matrix").reshape(4, 4).T  # column-major
+            return None if np.array_equal(m, np.eye(4)) else m
+        if node.translation is None and node.rotation is None and node.scale is None:
+            return None
+        m = np.eye(4)
+        if node.scale is not None:
+            m[:3, :3] = np.diag(self.numbers(node.scale, 3, f"node {i}'s scale"))
+        if node.rotation is not None:
+            x, y, z, w = self.numbers(node.rotation, 4, f"node {i}'s rotation")
+            n = np.sqrt(x * x + y * y + z * z + w * w)
+            if not n > 0:
+                self.fail(f"node {i}'s rotation is a zero quaternion")
+            x, y, z, w = x / n, y / n, z / n, w / n
+            r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                          [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                          [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+            m[:3, :3] = r @ m[:3, :3]
+        if node.translation is not None:
+            m[:3, 3] = self.numbers(node.translation, 3, f"node {i}'s translation")
+        return m
+
+    # -- primitives and accessors ------------------------------------------------------------
+    def primitive(self, prim, where: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """(vertices (n, 3) float64, triangles (t, 3) int64) of a primitive, or None to skip it."""
+        extensions = prim.extensions if isinstance(prim.extensions, dict) else {}
+        for ext, label in _COMPRESSED.items():
+            if ext in extensions:
+                self.fail(f"{where} is {label}-compressed ({ext}), which skelframe does not read; "
+                          f"decompress it first (e.g. 'gltf-transform copy IN OUT')")
+        mode = self.integer(prim.mode, f"{where}'s mode", default=4)
+        if mode not in _TRIANGLE_MODES:
+            if mode <= 3:
+                return None      # points or lines: no surface
+            self.fail(f"{where} has an unknown mode {mode}")
+        attributes = prim.attributes
+        position = attributes.get("POSITION") if isinstance(attributes, dict) else \
+            getattr(attributes, "POSITION", None)
+        if position is None:
+            return None          # no positions: nothing to draw (the spec says skip it)
+        v = self.accessor(position, ("VEC3",), f"{where}'s POSITION").astype(np.float64)
+        n = len(v)
+        if prim.indices is None:
+            ids = np.arange(n, dtype=np.int64)
+        else:
+            ids = self.accessor(prim.indices, ("SCALAR",), f"{where}'s indices", indices=True)
+            ids = ids.reshape(-1).astype(np.int64)
+            if len(ids) and (ids.min() < 0 or ids.max() >= n):
+                self.fail(f"{where}: vertex index {int(ids.max())} out of range [0, {n - 1}]")
+        return v, self.triangles(ids, mode, where)
+
+    def triangles(self, ids: np.ndarray, mode: int, where: str) -> np.ndarray:
+        if mode == 4:
+            if len(ids) % 3:
+                self.fail(f"{where}: {len(ids)} vertex indices, not a multiple of 3 (triangles)")
+            return ids.reshape(-1, 3)
+        k = np.arange(max(len(ids) - 2, 0))
+        if mode == 5:        # strip: every other triangle flipped, so all keep one winding
+            odd = k % 2
+            return np.stack([ids[k], ids[k + 1 + odd], ids[k + 2 - odd]], axis=1)
+        return np.stack([np.full(len(k), ids[0] if len(ids) else 0), ids[k + 1], ids[k + 2]], axis=1)
+
+    def accessor(self, index, types: tuple, what: str, indices: bool = False) -> np.ndarray:
+        """The accessor's elements, ``(count, width)``, positions as float (normalised if so)."""
+        acc = self.item("accessors", index, self.g.Accessor, what)
+        name = f"accessor {index} ({what})"
+        if acc.type not in types:
+            self.fail(f"{name} has type {acc.type!r}, expected {' or '.join(types)}")
+        width = _WIDTHS[acc.type]
+        code = _COMPONENTS.get(acc.componentType) if isinstance(acc.componentType, int) else None
+        if code is None or (indices and code not in ("u1", "u2", "u4")):
+            self.fail(f"{name} has an invalid componentType {acc.componentType!r}")
+        count = self.integer(acc.count, f"{name}'s count")
+        if acc.bufferView is not None:
+            out = self.view_array(acc.bufferView, acc.byteOffset, code, width, count, name)
+        elif acc.sparse is not None:
+            if count > _MAX_SPARSE_COUNT:
+                self.fail(f"{name} declares {count} elements and no data")
+            out = np.zeros((count, width), dtype=code)
+        else:
+            self.fail(f"{name} has no data (no bufferView and not sparse)")
+        if acc.sparse is not None:
+            out = self.apply_sparse(acc.sparse, out, code, width, count, name)
+        if indices:
+            return out
+        if acc.normalized and code in _NORMALIZED:
+            return np.maximum(out.astype(np.float64) / _NORMALIZED[code], -1.0)
+        return out
+
+    def apply_sparse(self, sparse, out: np.ndarray, code: str, width: int, count: int, name: str):
+        if not isinstance(sparse, self.g.Sparse) or not isinstance(sparse.indices, self.g.AccessorSparseIndices) \
+                or not isinstance(sparse.values, self.g.AccessorSparseValues):
+            self.fail(f"{name} has a malformed sparse section")
+        n = self.integer(sparse.count, f"{name}'s sparse count", minimum=1)
+        icode = _COMPONENTS.get(sparse.indices.componentType) if isinstance(sparse.indices.componentType, int) else None
+        if icode not in ("u1", "u2", "u4"):
+            self.fail(f"{name}'s sparse indices have an invalid componentType {sparse.indices.componentType!r}")
+        where = self.view_array(sparse.indices.bufferView, sparse.indices.byteOffset, icode, 1, n,
+                                f"{name}'s sparse indices").reshape(-1).astype(np.int64)
+        values = self.view_array(sparse.values.bufferView, sparse.values.byteOffset, code, width, n,
+                                 f"{name}'s sparse values")
+        if where.max() >= count:
+            self.fail(f"{name}'s sparse index {int(where.max())} is out of range [0, {count - 1}]")
+        out = out.copy()
+        out[where] = values
+        return out
+
+    def view_array(self, view_index, byte_offset, code: str, width: int, count: int, name: str) -> np.ndarray:
+        view = self.item("bufferViews", view_index, self.g.BufferView, name)
+        data = self.buffer(self.integer(view.buffer, f"buffer view {view_index}'s buffer"), view_index)
+        start = self.integer(view.byteOffset, f"buffer view {view_index}'s byteOffset", default=0)
+        length = self.integer(view.byteLength, f"buffer view {view_index}'s byteLength")
+        if start + length > len(data):
+            self.fail(f"buffer view {view_index} runs past the end of its buffer "
+                      f"({start} + {length} > {len(data)} bytes)")
+        size = np.dtype(code).itemsize
+        element = size * width
+        stride = self.integer(view.byteStride, f"buffer view {view_index}'s byteStride", default=element)
+        if stride < element:
+            self.fail(f"buffer view {view_index}'s byteStride {stride} is smaller than {name}'s "
+                      f"elements ({element} bytes)")
+        offset = self.integer(byte_offset, f"{name}'s byteOffset", default=0)
+        need = offset + (stride * (count - 1) + element if count else 0)
+        if need > length:
+            self.fail(f"{name} reads past the end of buffer view {view_index} ({need} > {length} bytes)")
+        if count == 0:
+            return np.zeros((0, width), dtype=code)
+        return np.ndarray((count, width), dtype="<" + code, buffer=data, offset=start + offset,
+                          strides=(stride, size)).astype(code)
+
+    def buffer(self, index: int, view_index: int) -> bytes:
+        if index in self.buffers:
+            return self.buffers[index]
+        buf = self.item("buffers", index, self.g.Buffer, f"buffer view {view_index}")
+        length = self.integer(buf.byteLength, f"buffer {index}'s byteLength")
+        uri = buf.uri
+        if uri is None:
+            if self.binary is None or index != 0:
+                self.fail(f"buffer {index} has no uri and the file no binary chunk")
+            data = self.binary
+        elif not isinstance(uri, str):
+            self.fail(f"buffer {index}'s uri is not a string")
+        elif uri.startswith("data:"):
+            import base64
+            import binascii
+
+            head, comma, payload = uri.partition(",")
+            if not comma or not head.endswith(";base64"):
+                self.fail(f"buffer {index}: a data: URI that is not base64")
+            try:
+                data = base64.b64decode(payload)
+            except (binascii.Error, ValueError):
+                self.fail(f"buffer {index}: bad base64 in its data: URI")
+        else:
+            from urllib.parse import unquote, urlsplit
+
+            if urlsplit(uri).scheme or uri.startswith(("/", "\\")):
+                self.fail(f"buffer {index}: {uri[:80]!r} is not a file next to the glTF (only "
+                          f"relative paths and data: URIs are read)")
+            path = self.path.parent / unquote(uri)
+            try:
+                data = path.read_bytes()
+            except OSError as exc:
+                self.fail(f"buffer {index}: cannot read {path} ({exc.strerror or exc})")
+        if len(data) < length:
+            self.fail(f"buffer {index} is truncated ({len(data)} bytes, its byteLength says {length})")
+        self.buffers[index] = data[:length]
+        return self.buffers[index]
 
 
 def _weld_exact(mesh: Mesh) -> Mesh:

@@ -2,17 +2,23 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+import threading
+import time
 
 import numpy as np
 import pytest
 
 from skelframe import Mesh, Skeleton, SkelframeError
+from skelframe.tools import evaluation
 from skelframe.tools.evaluation import (
-    anatomy_parameters, chamfer_b2b, chamfer_j2b, chamfer_j2j, clean_skeleton, evaluate,
-    evaluate_files, format_report, joint_prf, limb_groups, read_skeleton,
+    BONE_STEP, MAX_BONE_SAMPLES, anatomy_parameters, chamfer_b2b, chamfer_j2b, chamfer_j2j,
+    clean_skeleton, evaluate, evaluate_files, format_report, joint_prf, limb_groups,
+    read_skeleton, sample_bones,
 )
 
-from conftest import EXAMPLE_MESH, ROOT, SHARED
+from conftest import EXAMPLE_MESH, ROOT, shared
 
 
 def box(side=10.0):
@@ -162,12 +168,11 @@ def test_fox_artist_skeleton_parses_and_names_its_limbs(fox):
 
 @pytest.mark.parametrize("name", ["fox", "rignet_2982", "brainstem"])
 def test_shared_artist_skeletons_parse(name):
-    path = SHARED / "skeletons" / f"{name}.json"
-    if not path.exists():
-        pytest.skip(f"{name}: ../shared/data is not available here")
+    row = shared(name)                         # the fox's comes with the project
+    path = row["truth"]
     sk = read_skeleton(path)
     assert sk.n_joints == len(json.loads(path.read_text())["joints"])
-    r = evaluate_files(path, path, SHARED / "meshes" / f"{name}.ply")
+    r = evaluate_files(path, path, row["path"])
     assert r["metrics"]["cd_j2j"] == 0 and r["metrics"]["f1"] == 1
     if name == "rignet_2982":
         assert len(r["truth"]["merged"]) == 7 and r["truth"]["joints_used"] == 20
@@ -212,3 +217,134 @@ def test_names_as_parents_and_children_first_are_reordered(tmp_path):
         {"name": "a", "parent": None, "position": [0, 0, 0]}]}))
     sk = read_skeleton(path)
     assert sk.names == ("a", "b") and list(sk.parents) == [-1, 0]
+
+
+# -- skeletons and meshes in different units ------------------------------------------------
+FOX_TRUTH = ROOT / "examples" / "fox" / "fox_artist_skeleton.json"
+
+
+def scaled_mesh(mesh, factor):
+    return Mesh(mesh.vertices * factor, mesh.faces)
+
+
+def test_bone_samples_are_bounded_whatever_the_units(fox, monkeypatch):
+    """The fox's skeleton against a mesh 850 times smaller (the horse) asked for a million
+    samples per skeleton at BONE_STEP of the mesh, and the KD-tree query on them ran for
+    more than ten minutes."""
+    sk = read_skeleton(FOX_TRUTH)
+    step = BONE_STEP * fox.scale / 850
+    n_bones = len(sk.bones)
+    samples = sample_bones(sk, step)
+    assert len(samples) <= MAX_BONE_SAMPLES + 2 * n_bones
+    # still along the bones, end points included
+    ends = sk.joints[sk.bones.ravel()]
+    assert np.abs(ends[:, None, :] - samples[None, :, :]).max(axis=2).min(axis=1).max() == 0
+    seen = []
+    real = evaluation._nearest
+
+    def spy(p, q, *args, **kw):
+        seen.append((len(p), len(q)))
+        assert max(len(p), len(q)) <= MAX_BONE_SAMPLES + 2 * n_bones, "unbounded query"
+        return real(p, q, *args, **kw)
+
+    monkeypatch.setattr(evaluation, "_nearest", spy)
+    moved = shifted(sk, [0.01 * fox.scale, 0, 0])
+    expected = chamfer_b2b(moved, sk, BONE_STEP * fox.scale)   # the same figure, sampled coarser
+    assert chamfer_b2b(moved, sk, step) == pytest.approx(expected, rel=0.02)
+    assert seen
+    # where the cap does not bite (the mesh's own units), the samples are exactly as before
+    plain = sample_bones(sk, BONE_STEP * fox.scale)
+    np.testing.assert_array_equal(plain, sample_bones(sk, BONE_STEP * fox.scale, max_samples=10**9))
+    assert len(plain) < MAX_BONE_SAMPLES / 10
+
+
+def test_nearest_point_queries_honour_ctrl_c():
+    """One KD-tree query over all the points is a single C call: Ctrl-C waited for its end
+    (here 20 s, on points of one line queried from a parallel line, the worst case for the
+    tree). Chunked, the interrupt is raised within a chunk's time."""
+    import _thread
+
+    q = np.linspace(0, 1, 100_000)[:, None] * [1.0, 1.0, 1.0]
+    p = np.linspace(0, 1, 40_000)[:, None] * [1.0, 1.0, 1.0] + [0.3, -0.3, 0.0]
+    evaluation._nearest(p[:1], q)   # imports scipy.spatial first: the interrupt must hit the query
+    delay = 0.3
+    timer = threading.Timer(delay, _thread.interrupt_main)
+    start = time.perf_counter()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            deadline = start + 120
+            while time.perf_counter() < deadline:   # the interrupt must land in here
+                evaluation._nearest(p, q)
+        latency = time.perf_counter() - start - delay
+    finally:
+        timer.cancel()
+        timer.join()
+    assert latency < 3.0, f"Ctrl-C took {latency:.1f} s to be honoured"
+
+
+@pytest.mark.parametrize("factor", [0.1, 1 / 850])
+def test_a_skeleton_in_other_units_than_the_mesh_is_refused(fox, factor):
+    sk = read_skeleton(FOX_TRUTH)
+    with pytest.raises(SkelframeError, match="outside the mesh's bounding box") as exc:
+        evaluate(sk, sk, scaled_mesh(fox, factor))
+    msg = str(exc.value)
+    assert "\n" not in msg and msg.startswith("pred skeleton") and "units" in msg
+    # the truth alone in other units is refused too
+    with pytest.raises(SkelframeError, match="^truth skeleton"):
+        evaluate(sk, Skeleton(sk.joints / factor, sk.parents, names=sk.names), fox)
+
+
+def test_a_skeleton_slightly_outside_the_box_is_still_evaluated(fox):
+    sk = read_skeleton(FOX_TRUTH)
+    r = evaluate(shifted(sk, [0, 0.05 * fox.scale, 0]), sk, fox)   # 5 % up: still in the grown box
+    assert r["warnings"] == [] and 4 < r["metrics"]["cd_j2j"] < 6
+
+
+def test_a_skeleton_much_smaller_than_the_mesh_is_warned_about(fox):
+    sk = read_skeleton(FOX_TRUTH)
+    r = evaluate(sk, sk, scaled_mesh(fox, 10.0))
+    assert len(r["warnings"]) == 2
+    assert r["warnings"][0].startswith("pred skeleton spans only 6.")
+    assert all("\n" not in w and "units" in w for w in r["warnings"])
+    assert evaluate(sk, sk, fox)["warnings"] == []
+
+
+def test_eval_cli_on_a_mesh_in_other_units_fails_fast(tmp_path, fox):
+    """``skelframe eval`` with a mesh 850 times smaller than the skeletons: a one-line error
+    in well under a second, where it used to run for more than ten minutes."""
+    from test_meshio import ply_binary_bytes
+
+    mesh = tmp_path / "small.ply"
+    mesh.write_bytes(ply_binary_bytes(fox.vertices / 850, fox.faces))
+    doc = json.loads(FOX_TRUTH.read_text())
+    for j in doc["joints"]:
+        j["position"][0] += 1.5   # a prediction: not the truth itself, whose queries are trivial
+    pred = tmp_path / "pred.json"
+    pred.write_text(json.dumps(doc))
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "skelframe.cli", "eval", str(pred), str(FOX_TRUTH),
+                        "--mesh", str(mesh)], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    seconds = time.perf_counter() - t0
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("error: pred skeleton: 24 of 24 joints lie outside the mesh's bounding box")
+    assert r.stdout == ""
+    assert seconds < 30
+
+
+def test_eval_cli_prints_warnings_on_stderr(tmp_path, fox, capsys):
+    from skelframe.cli import main
+    from test_meshio import ply_binary_bytes
+
+    mesh = tmp_path / "big.ply"
+    mesh.write_bytes(ply_binary_bytes(fox.vertices * 10, fox.faces))
+    assert main(["eval", str(FOX_TRUTH), str(FOX_TRUTH), "--mesh", str(mesh)]) == 0
+    out, err = capsys.readouterr()
+    assert "CD-J2J" in out and "warning:" not in out
+    lines = err.splitlines()
+    assert len(lines) == 2 and all(ln.startswith("warning: ") for ln in lines)
+    assert main(["eval", str(FOX_TRUTH), str(FOX_TRUTH), "--mesh", str(mesh), "--json"]) == 0
+    out, err = capsys.readouterr()
+    assert len(json.loads(out)["warnings"]) == 2 and len(err.splitlines()) == 2

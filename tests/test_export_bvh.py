@@ -13,7 +13,13 @@ from _builders import fox_skeleton, run_result
 from skelframe.artifacts import Skeleton
 from skelframe.errors import ConfigError
 from skelframe_plugins.exporters import bvh as export_bvh
-from skelframe_plugins.exporters.bvh import END_SITE_FRACTION, BvhExporter, bvh_names, end_site_offsets
+from skelframe_plugins.exporters.bvh import (
+    END_SITE_FRACTION, END_SITE_MIN, BvhExporter, bvh_names, end_site_offsets,
+)
+
+#: Blender's BVH importer takes a bone whose tail is within this distance of its head (in the
+#: file's units) for a zero-length bone and moves the tail 0.1 units up
+BLENDER_ZERO_LENGTH = 0.001
 from skelframe_plugins.exporters.usd import convert_points
 
 
@@ -247,3 +253,73 @@ def test_blender_imports_the_bvh(tmp_path, fox_result):
     for i, n in enumerate(names):
         p = arm.data.bones[n].parent
         assert (p.name if p else None) == (names[sk.parents[i]] if sk.parents[i] >= 0 else None)
+
+
+def end_site_offsets_in(text: str) -> dict:
+    """leaf joint name -> its End Site OFFSET (3,), read from a BVH text."""
+    out, current, in_end = {}, None, False
+    for ln in text.split("MOTION")[0].splitlines():
+        t = ln.split()
+        if t[:1] in (["ROOT"], ["JOINT"]):
+            current = t[1]
+        elif t[:2] == ["End", "Site"]:
+            in_end = True
+        elif t[:1] == ["OFFSET"] and in_end:
+            out[current] = np.array([float(x) for x in t[1:4]])
+            in_end = False
+    return out
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-3, 1e-4, 1e-6])
+def test_end_sites_survive_blender_in_small_units(tmp_path, fox_result, scale):
+    """The fox written at 1e-4 of its size has leaf bones 0.0013 to 0.0024 units long:
+    a quarter of that fell under Blender's 0.001, and Blender made each leaf a bone 0.1 long
+    pointing up. Every End Site is now at least END_SITE_MIN, still along the leaf's bone."""
+    sk = fox_result.skeleton
+    BvhExporter(scale=scale).write(fox_result, tmp_path / "s.bvh")
+    ends = end_site_offsets_in((tmp_path / "s.bvh").read_text())
+    names = bvh_names(sk.names)
+    assert sorted(ends) == sorted(names[i] for i in sk.leaves)
+    c = convert_points(sk.joints, scale, "Y", "Y")     # the file's coordinates
+    for leaf in sk.leaves:
+        off = ends[names[leaf]]
+        bone = c[leaf] - c[sk.parents[leaf]]
+        length, bone_length = np.linalg.norm(off), np.linalg.norm(bone)
+        assert length > 2 * BLENDER_ZERO_LENGTH * (1 - 1e-9), (names[leaf], length)
+        assert length == pytest.approx(max(END_SITE_FRACTION * bone_length, END_SITE_MIN), rel=1e-12)
+        np.testing.assert_allclose(off / length, bone / bone_length, atol=1e-12)   # along the bone
+        if END_SITE_FRACTION * bone_length >= END_SITE_MIN:   # ordinary units: as before, exactly
+            np.testing.assert_array_equal(off, END_SITE_FRACTION * bone)
+    if scale == 1.0:
+        assert all(np.linalg.norm(o) > 1 for o in ends.values())   # the fox's own units: untouched
+
+
+def test_end_site_minimum_holds_for_a_single_joint_and_zero_length_bones():
+    tiny = np.array([[0, 0, 0], [0, 1e-5, 0], [0, 1e-5, 0]], float)
+    end = end_site_offsets(tiny, np.array([-1, 0, 1]))
+    np.testing.assert_allclose(end[2], [0, END_SITE_MIN, 0])   # borrowed from the 0 -> 1 bone
+    single = end_site_offsets(np.zeros((1, 3)), [-1])
+    assert np.linalg.norm(single[0]) >= END_SITE_MIN
+
+
+def test_blender_keeps_leaf_bones_short_in_small_units(tmp_path, fox_result):
+    """Blender's importer lengthened every leaf bone whose End Site was within 0.001 units to
+    0.1 units, pointing up. Imported at 1e-4 of the fox's size, each leaf bone is its End Site."""
+    bpy = pytest.importorskip("bpy", reason="Blender as a Python module (PyPI bpy) is not installed")
+    sk = fox_result.skeleton
+    scale = 1e-4
+    path = tmp_path / "skeleton.bvh"
+    BvhExporter(scale=scale).write(fox_result, path)
+    ends = end_site_offsets_in(path.read_text())
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    assert bpy.ops.import_anim.bvh(filepath=str(path)) == {"FINISHED"}
+    arms = [o for o in bpy.data.objects if o.type == "ARMATURE"]
+    assert len(arms) == 1
+    bones = arms[0].data.bones
+    names = bvh_names(sk.names)
+    for leaf in sk.leaves:
+        n = names[leaf]
+        incoming = scale * np.linalg.norm(sk.joints[leaf] - sk.joints[sk.parents[leaf]])
+        got = bones[n].length
+        assert got == pytest.approx(np.linalg.norm(ends[n]), rel=1e-3), n   # the End Site, not 0.1
+        assert got <= max(incoming, END_SITE_MIN) * 1.001, (n, got, incoming)

@@ -12,8 +12,10 @@ What each format keeps (checked below, open3d 0.20):
 - STL: float32 by definition (open3d's ASCII STL parser is off by up to an ulp) and no shared vertices; open3d welds only some corners (1504 of
   the fox's 1728 corners for 290 positions), so ``load_mesh`` joins corners at exactly equal
   positions, numbered by first appearance: the fox comes back with its 290 vertices.
-- glTF / GLB (open3d/assimp): float32 by definition; vertices come back renumbered in order of
-  first use by the faces, unreferenced ones dropped, node transforms applied.
+- glTF / GLB (read by skelframe with pygltflib and numpy): float32 by definition; vertices in
+  the order of their POSITION accessors, unreferenced ones kept, primitives, meshes and node
+  instances merged in file order, node transforms applied. (open3d's assimp path renumbered
+  the vertices in order of first use by the faces and dropped unreferenced ones.)
 """
 from __future__ import annotations
 
@@ -140,8 +142,8 @@ WRITERS = {
     "off": (".off", write_off, "exact"),
     "stl-binary": (".stl", lambda p, v, f: write_open3d(p, v, f), "float32-welded"),
     "stl-ascii": (".stl", lambda p, v, f: write_stl_ascii(p, v, f), "welded-ascii"),
-    "gltf": (".gltf", write_gltf, "float32-first-use"),
-    "glb": (".glb", write_glb, "float32-first-use"),
+    "gltf": (".gltf", write_gltf, "float32"),
+    "glb": (".glb", write_glb, "float32"),
 }
 
 
@@ -162,7 +164,7 @@ def test_round_trip(tmp_path, source, fmt):
         np.testing.assert_array_equal(m.vertices, v.astype(np.float32).astype(np.float64))
         np.testing.assert_array_equal(m.faces, f)
         return
-    # STL and glTF renumber the vertices: map every loaded vertex back to the source's by position
+    # STL renumbers the vertices: map every loaded vertex back to the source's by position
     want = v.astype(np.float32).astype(np.float64)
     d = np.linalg.norm(m.vertices[:, None, :] - want[None, :, :], axis=2)
     back = d.argmin(axis=1)
@@ -170,7 +172,7 @@ def test_round_trip(tmp_path, source, fmt):
         assert d.min(axis=1).max() <= 1e-15 * np.abs(want).max()
     else:
         assert d.min(axis=1).max() == 0.0, "coordinates must come back bit for bit (float32)"
-    assert m.n_vertices == len(v), "every position once: STL welded, glTF without duplicates"
+    assert m.n_vertices == len(v), "every position once: STL welded"
     assert len(np.unique(back)) == len(v)
     np.testing.assert_array_equal(back[m.faces], f)  # same triangles, same order, same winding
 
@@ -190,7 +192,162 @@ def test_gltf_node_transform_is_applied(tmp_path):
     f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
     write_glb(tmp_path / "m.glb", v, f, matrix=[2, 0, 0, 0, 0, 2, 0, 0, 0, 0, 2, 0, 10, 0, 0, 1])
     m = load_mesh(tmp_path / "m.glb")
-    assert sorted(map(tuple, m.vertices.tolist())) == sorted(map(tuple, (v * 2 + [10, 0, 0]).tolist()))
+    np.testing.assert_array_equal(m.vertices, v * 2 + [10, 0, 0])
+    np.testing.assert_array_equal(m.faces, f)
+
+
+# -- glTF: the file's vertex order ------------------------------------------------------------
+def pygltflib_glb(path, primitives, nodes=None, scene_nodes=None, extra=None):
+    """A GLB written by pygltflib: ``primitives`` is a list of meshes, each a list of
+    ``(vertices, indices or None, mode)``; ``nodes`` a list of pygltflib node keyword dicts
+    (default: one node per mesh); ``extra`` more fields of the document."""
+    import pygltflib as g
+
+    blob = bytearray()
+    views, accessors, meshes = [], [], []
+
+    def add(array, component, kind):
+        array = np.ascontiguousarray(array)
+        views.append(g.BufferView(buffer=0, byteOffset=len(blob), byteLength=array.nbytes))
+        blob.extend(array.tobytes())
+        blob.extend(b"\0" * (-len(blob) % 4))
+        acc = g.Accessor(bufferView=len(views) - 1, componentType=component,
+                         count=len(array) if kind != "SCALAR" else array.size, type=kind)
+        if kind == "VEC3":
+            acc.min, acc.max = array.min(0).tolist(), array.max(0).tolist()
+        accessors.append(acc)
+        return len(accessors) - 1
+
+    for prims in primitives:
+        out = []
+        for v, ids, mode in prims:
+            pos = add(np.asarray(v, dtype="<f4"), g.FLOAT, "VEC3")
+            ind = None if ids is None else add(np.asarray(ids, dtype="<u4").ravel(), g.UNSIGNED_INT, "SCALAR")
+            out.append(g.Primitive(attributes=g.Attributes(POSITION=pos), indices=ind, mode=mode))
+        meshes.append(g.Mesh(primitives=out))
+    if nodes is None:
+        nodes = [{"mesh": i} for i in range(len(meshes))]
+    doc = g.GLTF2(scene=0, scenes=[g.Scene(nodes=list(range(len(nodes))) if scene_nodes is None else scene_nodes)],
+                  nodes=[g.Node(**n) for n in nodes], meshes=meshes, accessors=accessors,
+                  bufferViews=views, buffers=[g.Buffer(byteLength=len(blob))], **(extra or {}))
+    doc.set_binary_blob(bytes(blob))
+    doc.save_binary(str(path))
+
+
+def test_glb_keeps_the_vertex_order_of_the_ply(tmp_path, fox):
+    """``--head 148`` on a GLB holding the fox in the PLY's vertex order is the PLY's vertex
+    148, the middle of the head (open3d's reader renumbered the vertices in order of first
+    use by the faces: vertex 148 was then low on the body, 59 units from the head)."""
+    import json
+
+    from skelframe.cli import main
+
+    assert list(dict.fromkeys(fox.faces.ravel().tolist())) != list(range(fox.n_vertices))
+    glb = tmp_path / "fox.glb"
+    pygltflib_glb(glb, [[(fox.vertices, fox.faces, 4)]])
+    m = load_mesh(glb)
+    assert m.n_vertices == fox.n_vertices
+    np.testing.assert_array_equal(m.vertices[148], fox.vertices[148])   # float32 in both files
+    np.testing.assert_array_equal(m.vertices, fox.vertices)
+    np.testing.assert_array_equal(m.faces, fox.faces)
+    docs = []
+    for src, name in ((EXAMPLE_MESH, "ply"), (glb, "glb")):
+        assert main(["run", str(src), "--head", "148", "-o", str(tmp_path / name), "--export", "json"]) == 0
+        docs.append(json.loads((tmp_path / name / "skeleton.json").read_text()))
+    ply, gl = docs
+    assert gl["joints"] == ply["joints"]
+    assert gl["endpoints"]["head_position"] == ply["endpoints"]["head_position"]
+    np.testing.assert_allclose(ply["endpoints"]["head_position"], [-4.514e-07, 53.72, 66.62], atol=0.01)
+
+
+def test_gltf_primitives_meshes_and_nodes_are_merged_in_file_order(tmp_path):
+    tri = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [7, 7, 7]], float)   # vertex 3 unreferenced
+    quad = np.array([[0, 0, 5], [1, 0, 5], [1, 1, 5], [0, 1, 5]], float)
+    path = tmp_path / "m.glb"
+    pygltflib_glb(
+        path,
+        [[(tri, [2, 1, 0], 4), (quad, [[0, 1, 2], [0, 2, 3]], 4), (tri, [0, 1], 1)],  # + lines
+         [(quad, [0, 1, 3, 2], 5), (quad, None, 6)]],                                 # strip, fan
+        nodes=[{"mesh": 1, "translation": [0, 0, 100]},                   # node 0
+               {"children": [2], "scale": [2, 2, 2]},                     # node 1: no mesh
+               {"mesh": 0, "translation": [1, 0, 0]},                     # node 2, under node 1
+               {"mesh": 0, "rotation": [0, 0, 1, 0]}],                    # node 3: 180° about z
+        scene_nodes=[3, 1, 0])
+    m = load_mesh(path)
+    # instances in node order (0, 2, 3), not in the scene's order; lines skipped
+    want = np.vstack([quad + [0, 0, 100], quad + [0, 0, 100],                        # node 0
+                      (tri + [1, 0, 0]) * 2, (quad + [1, 0, 0]) * 2,                 # node 2
+                      tri * [-1, -1, 1], quad * [-1, -1, 1]])                        # node 3
+    np.testing.assert_allclose(m.vertices, want, atol=1e-12)
+    assert m.faces.tolist() == [
+        [0, 1, 3], [1, 2, 3],            # strip 0 1 3 2: the second triangle flipped
+        [4, 5, 6], [4, 6, 7],            # fan
+        [10, 9, 8], [12, 13, 14], [12, 14, 15],
+        [18, 17, 16], [20, 21, 22], [20, 22, 23]]
+
+
+def test_gltf_external_buffer_data_uri_sparse_and_quantized_positions(tmp_path):
+    import base64
+    import json
+
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], "<f4")
+    ids = np.array([0, 2, 1, 0, 1, 3], "<u2")
+    (tmp_path / "my data.bin").write_bytes(v.tobytes())
+    q = np.array([[0, 0, 0], [32767, 0, 0], [0, -32767, 0]], "<i2")   # normalised shorts
+    sparse_ids = np.array([1], "<u1")
+    sparse_val = np.array([[5, 5, 5]], "<f4")
+    inline = ids.tobytes() + q.tobytes() + b"\0\0" + sparse_ids.tobytes() + b"\0" * 3 + sparse_val.tobytes()
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0, 1, 2]}],
+           "nodes": [{"mesh": 0}, {"mesh": 1}, {"mesh": 2}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]},
+                      {"primitives": [{"attributes": {"POSITION": 2}}]},
+                      {"primitives": [{"attributes": {"POSITION": 3}, "indices": 1}]}],
+           "buffers": [{"uri": "my%20data.bin", "byteLength": v.nbytes},
+                       {"uri": "data:application/gltf-buffer;base64," + base64.b64encode(inline).decode(),
+                        "byteLength": len(inline)}],
+           "bufferViews": [{"buffer": 0, "byteLength": v.nbytes},
+                           {"buffer": 1, "byteLength": ids.nbytes},
+                           {"buffer": 1, "byteOffset": 12, "byteLength": q.nbytes},
+                           {"buffer": 1, "byteOffset": 32, "byteLength": 1},
+                           {"buffer": 1, "byteOffset": 36, "byteLength": 12}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3"},
+                         {"bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR"},
+                         {"bufferView": 2, "componentType": 5122, "normalized": True, "count": 3, "type": "VEC3"},
+                         {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3",
+                          "sparse": {"count": 1, "indices": {"bufferView": 3, "componentType": 5121},
+                                     "values": {"bufferView": 4}}}]}
+    (tmp_path / "m.gltf").write_text(json.dumps(doc))
+    m = load_mesh(tmp_path / "m.gltf")
+    np.testing.assert_array_equal(m.vertices, np.vstack([v, [[0, 0, 0], [1, 0, 0], [0, -1, 0]],
+                                                         v[:1], [[5, 5, 5]], v[2:]]))
+    assert m.faces.tolist() == [[0, 2, 1], [0, 1, 3], [4, 5, 6], [7, 9, 8], [7, 8, 10]]
+
+
+def test_damaged_glb_files_are_one_line_errors(tmp_path, fox, capfd):
+    """Truncations and bit flips of a valid GLB: a mesh or a one-line MeshError, nothing else."""
+    pygltflib_glb(tmp_path / "ok.glb", [[(fox.vertices, fox.faces, 4)]])
+    data = (tmp_path / "ok.glb").read_bytes()
+    rng = np.random.default_rng(3)
+    cases = [data[:n] for n in (0, 3, 11, 12, 19, 20, 40, 300, len(data) // 2, len(data) - 1)]
+    json_end = 20 + int.from_bytes(data[12:16], "little")
+    for _ in range(120):
+        buf = bytearray(data)
+        for i in rng.integers(0, json_end if rng.random() < 0.7 else len(buf), size=rng.integers(1, 4)):
+            buf[i] ^= 1 << int(rng.integers(0, 8))
+        cases.append(bytes(buf))
+    outcomes = set()
+    for k, case in enumerate(cases):
+        path = tmp_path / f"c{k}.glb"
+        path.write_bytes(case)
+        try:
+            m = load_mesh(path)
+            outcomes.add("mesh")
+            assert m.n_faces > 0
+        except MeshError as exc:
+            assert "\n" not in str(exc) and str(exc).startswith(str(path))
+            outcomes.add("error")
+    assert outcomes == {"mesh", "error"}
+    assert capfd.readouterr() == ("", "")
 
 
 # -- OBJ and OFF details --------------------------------------------------------------------
@@ -328,10 +485,47 @@ def _make_bad(tmp_path, case):
         return tmp_path / "m.stl", "no vertices"
     if case == "gltf-junk":
         (tmp_path / "m.gltf").write_text("{not json")
-        return tmp_path / "m.gltf", "no vertices"
+        return tmp_path / "m.gltf", "bad JSON"
+    if case == "gltf-not-a-document":
+        (tmp_path / "m.gltf").write_text('{"nodes": {"a": 1}}')
+        return tmp_path / "m.gltf", "malformed glTF"
     if case == "glb-junk":
         (tmp_path / "m.glb").write_bytes(b"glTF\x02\x00\x00\x00" + b"\xff" * 64)
-        return tmp_path / "m.glb", "no vertices"
+        return tmp_path / "m.glb", "truncated GLB"
+    if case == "glb-not-glb":
+        (tmp_path / "m.glb").write_bytes(_fox_bytes())
+        return tmp_path / "m.glb", "not a GLB file"
+    if case == "glb-version-1":
+        write_glb(tmp_path / "m.glb", TET_V, TET_F)
+        data = bytearray((tmp_path / "m.glb").read_bytes())
+        data[4] = 1
+        (tmp_path / "m.glb").write_bytes(bytes(data))
+        return tmp_path / "m.glb", "only glTF 2.0"
+    if case == "glb-truncated":
+        write_glb(tmp_path / "m.glb", TET_V, TET_F)
+        (tmp_path / "m.glb").write_bytes((tmp_path / "m.glb").read_bytes()[:-20])
+        return tmp_path / "m.glb", "truncated GLB"
+    if case in ("gltf-index-out-of-range", "gltf-accessor-past-the-end", "gltf-missing-bin",
+                "gltf-draco", "gltf-no-triangles", "gltf-bad-node"):
+        doc, blob = _gltf_parts(TET_V, [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 4)]
+                                if case == "gltf-index-out-of-range" else TET_F)
+        doc["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
+        words = {"gltf-index-out-of-range": "vertex index 4 out of range [0, 3]",
+                 "gltf-accessor-past-the-end": "reads past the end of buffer view 1",
+                 "gltf-missing-bin": "cannot read", "gltf-draco": "Draco",
+                 "gltf-no-triangles": "no triangle mesh", "gltf-bad-node": "refers to meshes 3"}[case]
+        if case == "gltf-accessor-past-the-end":
+            doc["accessors"][1]["count"] = 5
+        elif case == "gltf-missing-bin":
+            doc["buffers"][0]["uri"] = "gone.bin"
+        elif case == "gltf-draco":
+            doc["meshes"][0]["primitives"][0]["extensions"] = {"KHR_draco_mesh_compression": {}}
+        elif case == "gltf-no-triangles":
+            doc["meshes"][0]["primitives"][0]["mode"] = 1
+        elif case == "gltf-bad-node":
+            doc["nodes"][0]["mesh"] = 3
+        (tmp_path / "m.gltf").write_text(json.dumps(doc))
+        return tmp_path / "m.gltf", words
     raise AssertionError(case)
 
 
@@ -340,7 +534,10 @@ BAD_FILES = ["missing", "directory", "fifo", "broken-symlink", "unknown-extensio
              "truncated-in-vertices", "truncated-header", "huge-counts", "nan", "inf",
              "face-index-out-of-range", "negative-face-index", "ply-face-without-indices", "ply-quad-index-out-of-range", "point-cloud", "zero-face-obj",
              "obj-index-out-of-range", "obj-index-zero", "obj-nan", "obj-garbage-number",
-             "obj-binary-junk", "off-truncated", "off-not-off", "stl-junk", "gltf-junk", "glb-junk"]
+             "obj-binary-junk", "off-truncated", "off-not-off", "stl-junk", "gltf-junk",
+             "gltf-not-a-document", "glb-junk", "glb-not-glb", "glb-version-1", "glb-truncated",
+             "gltf-index-out-of-range", "gltf-accessor-past-the-end", "gltf-missing-bin",
+             "gltf-draco", "gltf-no-triangles", "gltf-bad-node"]
 
 
 @pytest.mark.parametrize("case", BAD_FILES)

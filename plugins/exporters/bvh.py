@@ -17,8 +17,9 @@ Written for picky readers (Blender, MotionBuilder, bvhio):
   the locale.
 - End Site offset: along the direction of the leaf's incoming bone, :data:`END_SITE_FRACTION`
   of its length (a zero-length bone borrows the direction and length of the nearest
-  non-degenerate ancestor bone), so readers that make a bone of the last segment (Blender)
-  get a short bone pointing the right way instead of a zero-length one they would drop.
+  non-degenerate ancestor bone), but never shorter than :data:`END_SITE_MIN` file units, so
+  readers that make a bone of the last segment (Blender) get a short bone pointing the right
+  way instead of a zero-length one they would replace (see :data:`END_SITE_MIN`).
 - A skeleton with several roots gets one extra root joint at the origin
   (``skelframe_root``), since BVH allows one hierarchy.
 
@@ -41,10 +42,23 @@ from skelframe.stages import Exporter
 from skelframe_plugins.lib.axes import AXES, convert_points
 from skelframe_plugins.lib.names import make_unique
 
-__all__ = ["BvhExporter", "bvh_names", "end_site_offsets", "bvh_document", "format_number"]
+__all__ = ["BvhExporter", "bvh_names", "end_site_offsets", "bvh_document", "format_number",
+           "END_SITE_FRACTION", "END_SITE_MIN"]
 
-#: End Site length as a fraction of the leaf's incoming bone
+#: End Site length as a fraction of the leaf's incoming bone ...
 END_SITE_FRACTION = 0.25
+#: ... and at least this many file units. Blender's BVH importer takes any bone whose tail is
+#: within 0.001 file units of its head for a zero-length one and moves the tail 0.1 units up
+#: (times its import scale, which scales both sides alike, so the limit is 0.001 in the file's
+#: own units whatever the import scale): in small units (a skeleton in metres with 4 mm toes,
+#: or one written with a small ``scale``) a quarter of a short leaf bone falls under the limit
+#: and the leaf comes out as a bone 0.1 units long pointing up, tens of times its real length.
+#: Twice the limit leaves room for the importer's single-precision arithmetic. The choice over rescaling
+#: the file: the coordinates stay those of skeleton.json times ``scale``, exactly; only a leaf
+#: bone shorter than END_SITE_MIN / END_SITE_FRACTION = 0.008 units gets an End Site longer
+#: than a quarter of it. (A skeleton whose bones themselves are shorter than 0.001 units is
+#: beyond any End Site: Blender lengthens those bones too; export it with a larger ``scale``.)
+END_SITE_MIN = 0.002
 ROOT_CHANNELS = "CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
 JOINT_CHANNELS = "CHANNELS 3 Zrotation Xrotation Yrotation"
 EXTRA_ROOT = "skelframe_root"
@@ -82,6 +96,9 @@ def bvh_names(names) -> list[str]:
 def end_site_offsets(joints: np.ndarray, parents: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
     """End Site offset of every leaf (see the module notes); zeros elsewhere.
 
+    Along the leaf's incoming bone (or the nearest non-degenerate ancestor bone, or ``up``),
+    ``max(END_SITE_FRACTION * length, END_SITE_MIN)`` long.
+
     Parameters
     ----------
     joints : (j, 3) float
@@ -110,9 +127,14 @@ def end_site_offsets(joints: np.ndarray, parents: np.ndarray, up: np.ndarray | N
         while k >= 0 and p[k] >= 0 and lengths[k] == 0:
             k = p[k]
         if k >= 0 and p[k] >= 0 and lengths[k] > 0:
-            out[leaf] = END_SITE_FRACTION * (c[k] - c[p[k]])
+            bone, length = c[k] - c[p[k]], lengths[k]
         else:
-            out[leaf] = END_SITE_FRACTION * fallback * up / np.linalg.norm(up)
+            length = fallback
+            bone = length * up / np.linalg.norm(up)
+        if END_SITE_FRACTION * length >= END_SITE_MIN:
+            out[leaf] = END_SITE_FRACTION * bone
+        else:
+            out[leaf] = END_SITE_MIN / length * bone
     return out
 
 

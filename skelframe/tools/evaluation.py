@@ -12,6 +12,14 @@ Two families of figures (definitions and formulas in ``docs/evaluation.md``):
 Both skeletons are cleaned the same way first (:func:`clean_skeleton`): joints that only
 duplicate their parent (RigNet's ``*_dup_*``) are merged into it, and a single-child root
 lying on or outside the mesh's bounding box (a glTF "root on the floor") is dropped.
+
+Before that, both skeletons must lie in the mesh's frame (:func:`check_frame`): a skeleton
+with most of its joints outside the mesh's bounding box, grown by :data:`BBOX_MARGIN`, is in
+other units or another space, and :func:`evaluate` refuses it with a one-line error; a
+skeleton spanning less than :data:`SMALL_SPAN` of the mesh gets a warning in the report.
+The work is bounded whatever the units: CD-B2B takes at most :data:`MAX_BONE_SAMPLES`
+samples per skeleton, and nearest-point queries run :data:`QUERY_CHUNK` points at a time,
+so that Ctrl-C is honoured within a fraction of a second.
 Everything here is numpy / scipy; nothing is drawn.
 """
 from __future__ import annotations
@@ -31,7 +39,9 @@ __all__ = [
     "evaluate", "evaluate_files", "format_report", "read_skeleton", "clean_skeleton",
     "chamfer_j2j", "chamfer_j2b", "chamfer_b2b", "joint_prf", "sample_bones",
     "point_segment_distances", "limb_groups", "side_of", "anatomy_parameters",
-    "TOLERANCE", "DUP_TOLERANCE", "FLOOR_MARGIN", "BONE_STEP",
+    "check_frame", "outside_fraction",
+    "TOLERANCE", "DUP_TOLERANCE", "FLOOR_MARGIN", "BONE_STEP", "MAX_BONE_SAMPLES", "QUERY_CHUNK",
+    "BBOX_MARGIN", "MAX_OUTSIDE", "SMALL_SPAN",
 ]
 
 #: a joint is "found" when a joint of the other skeleton lies within this fraction of the scale
@@ -40,8 +50,22 @@ TOLERANCE = 0.05
 DUP_TOLERANCE = 0.005
 #: a single-child root within this fraction of the scale of the bbox boundary (or outside) is dropped
 FLOOR_MARGIN = 0.02
-#: bones are sampled every BONE_STEP * scale for CD-B2B
+#: bones are sampled every BONE_STEP * scale for CD-B2B ...
 BONE_STEP = 0.002
+#: ... or coarser, so that a skeleton never gets more than this many samples (plus two per
+#: bone): the dev skeletons take 1,100 to 1,500 at BONE_STEP, so the cap only acts on bones
+#: longer in total than 40 times the mesh, i.e. skeletons in other units than the mesh
+MAX_BONE_SAMPLES = 20_000
+#: nearest-point queries are answered this many points at a time: each chunk is one C call
+#: that Ctrl-C cannot interrupt (well under 0.1 s on bone samples; 0.5 s measured on a
+#: pathological case, 100,000 samples of one line queried from a parallel line)
+QUERY_CHUNK = 1024
+#: the box a skeleton must lie in: the mesh's bounding box grown by BBOX_MARGIN * scale on every side
+BBOX_MARGIN = 0.1
+#: a skeleton with more than this fraction of its joints outside that box is refused
+MAX_OUTSIDE = 0.5
+#: a skeleton whose joints span less than this fraction of the scale gets a warning
+SMALL_SPAN = 0.1
 
 _DUP_NAME = re.compile(r"_dup(_\d+)?$", re.IGNORECASE)
 
@@ -211,13 +235,88 @@ def clean_skeleton(sk: Skeleton, mesh: Mesh, dup_tolerance: float = DUP_TOLERANC
 
 
 # ---------------------------------------------------------------------------------------
+# units and frame: is the skeleton in the mesh's space?
+# ---------------------------------------------------------------------------------------
+def outside_fraction(points: np.ndarray, mesh: Mesh, margin: float = BBOX_MARGIN) -> float:
+    """Fraction of ``points`` outside the mesh's bounding box grown by ``margin * scale``.
+
+    Parameters
+    ----------
+    points : (k, 3) float
+    mesh : Mesh
+    margin : float
+        Growth of the box on every side, as a fraction of the mesh's largest side.
+
+    Returns
+    -------
+    float
+        In [0, 1]; 0 for no points.
+    """
+    x = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(x) == 0:
+        return 0.0
+    lo, hi = mesh.bbox
+    grow = margin * mesh.scale
+    inside = np.all((x >= lo - grow) & (x <= hi + grow), axis=1)
+    return float(1.0 - inside.mean())
+
+
+def check_frame(sk: Skeleton, mesh: Mesh, what: str = "skeleton") -> str | None:
+    """Refuse a skeleton that is not in the mesh's units and space; warn about a tiny one.
+
+    Parameters
+    ----------
+    sk : Skeleton
+    mesh : Mesh
+    what : str
+        How the skeleton is named in the messages (``"pred skeleton"``).
+
+    Returns
+    -------
+    str or None
+        A one-line warning when the joints span less than :data:`SMALL_SPAN` of the mesh's
+        largest side (a skeleton in smaller units than the mesh, or a partial one), else ``None``.
+
+    Raises
+    ------
+    SkelframeError
+        One line, when more than :data:`MAX_OUTSIDE` of the joints lie outside the mesh's
+        bounding box grown by :data:`BBOX_MARGIN` of its largest side: the figures, in
+        percent of the mesh, would mean nothing.
+    """
+    scale = mesh.scale
+    span = float(np.ptp(sk.joints, axis=0).max()) if sk.n_joints else 0.0
+    ratio = span / scale
+    out = outside_fraction(sk.joints, mesh)
+    if out > MAX_OUTSIDE:
+        k = int(round(out * sk.n_joints))
+        raise SkelframeError(
+            f"{what}: {k} of {sk.n_joints} joints lie outside the mesh's bounding box (grown by "
+            f"{100 * BBOX_MARGIN:g} % of its largest side, {scale:.4g}); the joints span {span:.4g}, "
+            f"{ratio:.3g} times the mesh: is the skeleton in the mesh's units and space?")
+    if ratio < SMALL_SPAN:
+        return (f"{what} spans only {100 * ratio:.3g} % of the mesh's largest side ({span:.4g} of "
+                f"{scale:.4g}): a partial skeleton, or in smaller units than the mesh?")
+    return None
+
+
+# ---------------------------------------------------------------------------------------
 # distances
 # ---------------------------------------------------------------------------------------
-def _nearest(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """(len(p),) distance from each point of p to the nearest point of q."""
+def _nearest(p: np.ndarray, q: np.ndarray, chunk: int = QUERY_CHUNK) -> np.ndarray:
+    """(len(p),) distance from each point of p to the nearest point of q.
+
+    Queried ``chunk`` points at a time: one long query is a single C call during which
+    Python does not see Ctrl-C; between chunks it does.
+    """
     from scipy.spatial import cKDTree
 
-    return cKDTree(q).query(p)[0]
+    p = np.asarray(p, dtype=np.float64).reshape(-1, 3)
+    tree = cKDTree(q)
+    out = np.empty(len(p))
+    for start in range(0, len(p), chunk):
+        out[start:start + chunk] = tree.query(p[start:start + chunk])[0]
+    return out
 
 
 def chamfer_j2j(p: np.ndarray, q: np.ndarray) -> float:
@@ -248,29 +347,56 @@ def chamfer_j2b(a: Skeleton, b: Skeleton) -> float | None:
     return float((d1.mean() + d2.mean()) / 2)
 
 
-def sample_bones(sk: Skeleton, step: float) -> np.ndarray:
+def sample_bones(sk: Skeleton, step: float, max_samples: int = MAX_BONE_SAMPLES) -> np.ndarray:
     """Points every ``step`` (or closer) along every bone, both end points included.
+
+    Parameters
+    ----------
+    sk : Skeleton
+    step : float
+        Largest distance between neighbouring samples of a bone, in the joints' units.
+    max_samples : int
+        Bound on the work whatever the units: when the bones are longer in total than
+        ``max_samples * step``, the step becomes ``total length / max_samples`` (the same
+        for every bone), so there are at most ``max_samples`` intervals, plus two end points
+        per bone; no bone gets more than ``max_samples`` intervals.
 
     Returns
     -------
     (k, 3) float64
         Empty when the skeleton has no bone.
+
+    Raises
+    ------
+    ValueError
+        ``step`` or ``max_samples`` not positive.
     """
+    if not step > 0:
+        raise ValueError(f"step must be positive, got {step!r}")
+    if not max_samples >= 1:
+        raise ValueError(f"max_samples must be at least 1, got {max_samples!r}")
+    ends = [(sk.joints[par], sk.joints[child]) for par, child in sk.bones]
+    lengths = [float(np.linalg.norm(b - a)) for a, b in ends]
+    total = math.fsum(lengths)
+    if math.isfinite(total):
+        step = max(step, total / max_samples)
     out = []
-    for par, child in sk.bones:
-        a, b = sk.joints[par], sk.joints[child]
-        n = max(1, int(math.ceil(np.linalg.norm(b - a) / step)))
+    for (a, b), length in zip(ends, lengths):
+        q = length / step
+        n = min(max(1, int(math.ceil(q))), max_samples) if math.isfinite(q) else max_samples
         t = np.linspace(0.0, 1.0, n + 1)[:, None]
         out.append(a + t * (b - a))
     return np.concatenate(out) if out else np.zeros((0, 3))
 
 
-def chamfer_b2b(a: Skeleton, b: Skeleton, step: float) -> float | None:
+def chamfer_b2b(a: Skeleton, b: Skeleton, step: float,
+                max_samples: int = MAX_BONE_SAMPLES) -> float | None:
     """Symmetric bone-to-bone chamfer distance: :func:`chamfer_j2j` of dense bone samples.
 
+    Each skeleton is sampled by :func:`sample_bones` with ``step`` and ``max_samples``.
     ``None`` when a skeleton has no bone.
     """
-    sa, sb = sample_bones(a, step), sample_bones(b, step)
+    sa, sb = sample_bones(a, step, max_samples), sample_bones(b, step, max_samples)
     if len(sa) == 0 or len(sb) == 0:
         return None
     return chamfer_j2j(sa, sb)
@@ -488,16 +614,29 @@ def evaluate(pred: Skeleton, truth: Skeleton, mesh: Mesh, tolerance: float = TOL
         JSON-serialisable: ``scale``, ``pred`` / ``truth`` (joint counts, what cleaning
         removed), ``metrics`` (``cd_j2j``, ``cd_j2b``, ``cd_b2b`` in percent, ``precision``,
         ``recall``, ``f1``, ``tolerance_percent``), ``anatomy`` (``pred``, ``truth`` and
-        ``diff_percent`` of ``spine_tilt`` and ``legs_height``). ``None`` marks n/a.
+        ``diff_percent`` of ``spine_tilt`` and ``legs_height``), ``warnings`` (one-line
+        strings, see :func:`check_frame`). ``None`` marks n/a.
+
+    Raises
+    ------
+    SkelframeError
+        One line: a flat mesh, a skeleton without joints, or a skeleton mostly outside the
+        mesh's bounding box (:func:`check_frame`: other units or another space).
     """
     scale = mesh.scale
     if not scale > 0:
         raise SkelframeError("the mesh is flat or a point: its bounding box has no size")
     sides = {}
     cleaned = {}
+    warnings = []
     for key, sk in (("pred", pred), ("truth", truth)):
         if sk.n_joints == 0:
             raise SkelframeError(f"{key} skeleton has no joints")
+    for key, sk in (("pred", pred), ("truth", truth)):
+        warning = check_frame(sk, mesh, f"{key} skeleton")
+        if warning:
+            warnings.append(warning)
+    for key, sk in (("pred", pred), ("truth", truth)):
         c, info = clean_skeleton(sk, mesh) if clean else (sk, {"merged": [], "dropped_roots": []})
         cleaned[key] = c
         sides[key] = {"joints": sk.n_joints, "joints_used": c.n_joints, **info}
@@ -519,7 +658,7 @@ def evaluate(pred: Skeleton, truth: Skeleton, mesh: Mesh, tolerance: float = TOL
     anat["diff_percent"] = {k: _pct_diff(anat["pred"][k], anat["truth"][k])
                             for k in ("spine_tilt", "legs_height")}
     return {"scale": scale, "pred": sides["pred"], "truth": sides["truth"],
-            "metrics": metrics, "anatomy": anat}
+            "metrics": metrics, "anatomy": anat, "warnings": warnings}
 
 
 def evaluate_files(pred_json: str | Path, truth_json: str | Path, mesh_path: str | Path) -> dict:
