@@ -1,7 +1,8 @@
 """skelframe.tools.render and the png exporter: files written, right size, not blank, deterministic.
 
-The preview (``render_skeleton``, the ``png`` exporter) is drawn with Pillow and a numpy
-z-buffer; ``render_field`` and ``render_skeletons_compare`` with matplotlib.
+Every picture (``render_skeleton``, the ``png`` exporter; ``render_field``;
+``render_skeletons_compare``) is drawn with Pillow on a numpy z-buffer
+(``skelframe.tools.raster``), laid out by ``skelframe.tools.sheet``.
 """
 from __future__ import annotations
 
@@ -160,19 +161,19 @@ def test_names_are_drawn_when_asked(tmp_path):
 
 def test_titles_are_never_clipped(tmp_path):
     """Narrow views with long titles: titles inside the picture, not over each other."""
-    from skelframe.tools.render import _Sheet, _text_width
+    from skelframe.tools.sheet import Sheet, text_width
 
     mesh = Mesh(icosphere(2)[0] * [1.0, 3.0, 0.3], icosphere(2)[1])
     frames = view_frames(mesh, ("front", "side", "top"), up=[0.1, 1.0, 0.05])
     title = "a figure title much longer than the picture is wide " * 3
     for size in ((400, 300), (900, 400), (1600, 900)):
-        sheet = _Sheet(frames, mesh.vertices, size, title, ["trunk", "left"])
+        sheet = Sheet(frames, mesh.vertices, size, title, ["trunk", "left"])
         lines = sheet.title.split("\n")
-        assert all(_text_width(sheet.title_font, s) <= size[0] for s in lines)
+        assert all(text_width(sheet.title_font, s) <= size[0] for s in lines)
         spans = []
         for panel, (lo, hi), text in zip(sheet.panels, sheet.slots, sheet.view_texts):
             assert panel.left >= lo and panel.left + panel.width <= hi + 1e-6
-            tw = _text_width(sheet.view_font, text)
+            tw = text_width(sheet.view_font, text)
             assert tw <= hi - lo
             spans.append((lo, hi))
         assert all(a[1] <= b[0] + 1e-6 for a, b in itertools.pairwise(spans))
@@ -241,7 +242,7 @@ def _brute_force(X, Y, Z, faces, w, h):
 
 def test_zbuffer_finds_the_nearest_face():
     """Random intersecting triangles: every pixel centre well inside a face gets the nearest."""
-    from skelframe.tools.render import _zbuffer
+    from skelframe.tools.raster import _zbuffer
 
     rng = np.random.default_rng(3)
     w, h = 90, 70
@@ -269,7 +270,7 @@ def _depth_of(face_ids, pixels, X, Y, Z, faces, w):
 @pytest.mark.parametrize("offset", [0.0, 0.25, 0.5])
 def test_zbuffer_is_watertight(offset):
     """A grid of triangles whose edges pass through pixel centres: no hole, no spill."""
-    from skelframe.tools.render import _zbuffer
+    from skelframe.tools.raster import _zbuffer
 
     n = 12
     gx, gy = np.meshgrid(np.arange(n + 1) * 3.0 + 1 + offset, np.arange(n + 1) * 2.0 + 1 + offset)
@@ -286,7 +287,7 @@ def test_zbuffer_is_watertight(offset):
 
 
 def test_back_faces_are_skipped_only_on_closed_oriented_meshes():
-    from skelframe.tools.render import _face_cross, _outward_sides
+    from skelframe.tools.raster import _face_cross, _outward_sides
 
     v, f = icosphere(2)
     out = _outward_sides(v, f, _face_cross(v, f))
@@ -304,7 +305,7 @@ def test_back_faces_are_skipped_only_on_closed_oriented_meshes():
 
 def test_back_faces_from_what_the_mesh_already_knows():
     """A stage's cached edge counts and components give the same sides as computing them."""
-    from skelframe.tools.render import _face_cross, _outward_sides
+    from skelframe.tools.raster import _face_cross, _outward_sides
 
     v, f = icosphere(2)
     for faces in (np.concatenate([f, f[:, ::-1] + len(v)]), f[1:]):
@@ -318,7 +319,7 @@ def test_back_faces_from_what_the_mesh_already_knows():
 
 def test_skipping_back_faces_changes_no_pixel(tmp_path):
     """A closed mesh drawn with and without back-face culling: the same picture."""
-    from skelframe.tools import render
+    from skelframe.tools import raster
 
     mesh = ellipsoid()
     v2, f2 = icosphere(2)
@@ -326,12 +327,12 @@ def test_skipping_back_faces_changes_no_pixel(tmp_path):
                 np.concatenate([mesh.faces, f2 + mesh.n_vertices]))   # two overlapping shells
     sk = Skeleton(np.zeros((1, 3)), [-1])
     a = render_skeleton(mesh, sk, tmp_path / "a.png", views=("front", "side", "top")).read_bytes()
-    original = render._outward_sides
-    render._outward_sides = lambda *args: None
+    original = raster._outward_sides
+    raster._outward_sides = lambda *args: None
     try:
         b = render_skeleton(mesh, sk, tmp_path / "b.png", views=("front", "side", "top")).read_bytes()
     finally:
-        render._outward_sides = original
+        raster._outward_sides = original
     assert a == b
 
 
@@ -349,7 +350,7 @@ def test_raster_mesh():
 
 
 # ---------------------------------------------------------------------------------------
-# matplotlib pictures
+# field and compare pictures
 # ---------------------------------------------------------------------------------------
 def test_field_and_compare(fox, tmp_path):
     sk = read_skeleton(FOX_SKELETON)
@@ -363,10 +364,318 @@ def test_field_and_compare(fox, tmp_path):
         render_field(fox, values[:-1], tmp_path / "g.png")
 
 
-def test_field_on_a_decimated_mesh(tmp_path):
-    v, f = icosphere(4)          # 5120 faces, decimated to 1000
+def test_field_with_max_faces_below_the_mesh(tmp_path):
+    v, f = icosphere(4)          # 5120 faces: all drawn, max_faces is accepted and ignored
     out = render_field(Mesh(v, f), v[:, 0], tmp_path / "f.png", size=(600, 300), max_faces=1000)
     assert_picture(out, (600, 300))
+
+
+def test_field_colours_follow_the_colour_map(tmp_path):
+    """A field that is 0 on one half and 1 on the other: viridis' two ends, shaded."""
+    from skelframe.tools.render import _colourmap
+
+    cm = _colourmap("viridis")
+    assert np.allclose(cm(np.array([0.0, 1.0])), [rgb("#440154"), rgb("#fde725")])
+    assert np.allclose(_colourmap("viridis_r")(np.array([0.0])), [rgb("#fde725")])
+    with pytest.raises(ValueError, match="colour map"):
+        render_field(ellipsoid(), np.zeros(ellipsoid().n_vertices), tmp_path / "x.png",
+                     cmap="no_such_map")
+    mesh = ellipsoid()
+    values = (mesh.vertices[:, 0] > 0).astype(float)
+    img = read_png(render_field(mesh, values, tmp_path / "f.png", views=("side",), size=(800, 400)))
+    # the colours on the mesh are the map's ends times a shade in [0.6, 1]
+    yellow, purple = rgb("#fde725"), rgb("#440154")
+    ratio_y = img / yellow
+    ratio_p = img / purple
+    is_y = (np.ptp(ratio_y, axis=2) < 0.06) & (ratio_y.min(axis=2) > 0.55)
+    is_p = (np.ptp(ratio_p, axis=2) < 0.12) & (ratio_p.min(axis=2) > 0.55) & (img.max(axis=2) < 0.75)
+    assert is_y.sum() > 5000 and is_p.sum() > 5000
+
+
+def test_field_and_compare_do_not_import_matplotlib(tmp_path):
+    """In a fresh process: neither matplotlib nor open3d is imported by the pictures."""
+    code = """
+import sys
+import numpy as np
+from skelframe.meshio import load_mesh
+from skelframe.tools.evaluation import read_skeleton
+from skelframe.tools.render import render_field, render_skeletons_compare
+mesh = load_mesh(sys.argv[1])
+sk = read_skeleton(sys.argv[2])
+render_field(mesh, mesh.vertices[:, 1], sys.argv[3] + "/f.png", skeleton=sk, label="y",
+             max_faces=100)
+render_skeletons_compare(mesh, sk, sk, sys.argv[3] + "/c.png", max_faces=100)
+print("matplotlib" in sys.modules, "open3d" in sys.modules)
+"""
+    res = subprocess.run([sys.executable, "-c", code, str(EXAMPLE_MESH), str(FOX_SKELETON),
+                          str(tmp_path)], capture_output=True, text=True, cwd=ROOT, timeout=120,
+                         check=False)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["False", "False"]
+    for name in ("f.png", "c.png"):
+        assert_picture(tmp_path / name, (1600, 900))
+
+
+def _chunks(data: bytes) -> list[bytes]:
+    """The chunk types of a PNG file, in order."""
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    out, i = [], 8
+    while i < len(data):
+        n = int.from_bytes(data[i:i + 4], "big")
+        out.append(data[i + 4:i + 8])
+        i += 12 + n
+    return out
+
+
+def test_pngs_hold_the_pixels_and_nothing_else(fox, tmp_path):
+    """Pillow's encoder, no time stamp nor text: the same bytes on every run, for every picture."""
+    sk = read_skeleton(FOX_SKELETON)
+    kw = {"size": (640, 360)}
+    for name, draw in (("p", lambda p: render_skeleton(fox, sk, p, show_names=True, **kw)),
+                       ("f", lambda p: render_field(fox, fox.vertices[:, 2], p, label="z", **kw)),
+                       ("c", lambda p: render_skeletons_compare(fox, sk, sk, p, **kw))):
+        a = draw(tmp_path / f"{name}1.png").read_bytes()
+        b = draw(tmp_path / f"{name}2.png").read_bytes()
+        assert a == b
+        kinds = _chunks(a)
+        assert kinds[0] == b"IHDR" and kinds[-1] == b"IEND"
+        assert set(kinds[1:-1]) == {b"IDAT"}
+        with Image.open(tmp_path / f"{name}1.png") as im:
+            assert im.mode == "RGB" and not im.text
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["c1.png", "c2.png", "f1.png", "f2.png",
+                                                          "p1.png", "p2.png"]
+
+
+# ---------------------------------------------------------------------------------------
+# back to front, titles, colour bar, names
+# ---------------------------------------------------------------------------------------
+def _front(mesh):
+    """The front view of the ellipsoid, head at +X: camera on +X, looking along -X."""
+    frame = dict(view_frames(mesh, ("front",), up="y", head=[3.0, 0, 0]))["front"]
+    assert np.allclose(frame[2], [-1, 0, 0])
+    return frame
+
+
+def _sheet_of(mesh, sk, frames, size):
+    """The layout render_skeleton uses (no title, the legend of the groups present)."""
+    from skelframe.tools.render import joint_groups
+    from skelframe.tools.sheet import Sheet
+
+    groups = joint_groups(sk)
+    return Sheet(frames, np.concatenate([mesh.vertices, sk.joints]), size, None,
+                 [g for g in GROUP_COLOURS if g in groups])
+
+
+def test_the_near_bone_is_drawn_over_the_far_one(tmp_path):
+    """Two bones crossing in the picture: at the crossing the near one's colour shows.
+
+    The far bone comes last in the skeleton's order: drawn in index order, it would cover
+    the near one. It is also faded, the near one keeps its group's colour.
+    """
+    mesh = ellipsoid()
+    right, up, fwd = _front(mesh)
+    near_bone = [-0.6 * right - 0.5 * fwd, 0.6 * right - 0.5 * fwd]   # across, near the camera
+    far_bone = [-0.6 * up + 0.5 * fwd, 0.6 * up + 0.5 * fwd]           # upright, behind
+    sk = Skeleton(np.array(near_bone + far_bone), [-1, 0, -1, 2],
+                  names=("a", "hand_l", "b", "hand_r"))
+    frames = view_frames(mesh, ("front",), skeletons=(sk,), up="y", head=[3.0, 0, 0])
+    assert np.allclose(frames[0][1], np.stack([right, up, fwd]))
+    size = (600, 500)
+    img = read_png(render_skeleton(mesh, sk, tmp_path / "p.png", views=("front",), size=size,
+                                   up="y", head=[3.0, 0, 0]))
+    panel = _sheet_of(mesh, sk, frames, size).panels[0]
+    (x, y), = panel.project(np.zeros((1, 3)))                        # where they cross
+    x, y = int(round(x)), int(round(y))
+    assert near(img[y - 1:y + 2, x - 1:x + 2], GROUP_COLOURS["left"], tol=0.06).all()
+    # the far bone, away from the crossing: red, faded towards grey (not the group's red)
+    (fx, fy), = panel.project(np.array([0.3 * up + 0.5 * fwd]))
+    c = img[int(round(fy)), int(round(fx))]
+    assert c[0] - max(c[1], c[2]) > 0.15, "the far bone is not drawn there"
+    assert not near(c[None, None], GROUP_COLOURS["right"], tol=0.12).any(), "the far bone is not faded"
+
+
+def test_the_near_dot_is_drawn_over_the_far_one(tmp_path):
+    """Two joints almost in line with the camera: the near one's dot is whole and on top."""
+    mesh = ellipsoid()
+    right, up, fwd = _front(mesh)
+    pts = np.array([0.01 * right - 0.5 * fwd, -0.01 * right + 0.5 * fwd])   # near, far
+    sk = Skeleton(pts, [-1, -1], names=("hand_l", "hand_r"))
+    size = (600, 500)
+    kw = {"views": ("front",), "up": "y", "head": [3.0, 0, 0]}
+    img = read_png(render_skeleton(mesh, sk, tmp_path / "p.png", size=size, **kw))
+    frames = view_frames(mesh, ("front",), skeletons=(sk,), up="y", head=[3.0, 0, 0])
+    (x, y), _ = _sheet_of(mesh, sk, frames, size).panels[0].project(pts)
+    x, y = int(round(x)), int(round(y))
+    assert near(img[y - 1:y + 2, x - 1:x + 2], GROUP_COLOURS["left"], tol=0.06).all()
+
+
+def test_draw_order_compares_depths_where_items_overlap():
+    """A long bone whose mean depth is far but that passes in front where it crosses."""
+    from skelframe.tools.render import _draw_order
+
+    # bone 0: from (0, 0) at depth 0 to (100, 0) at depth 10; bone 1: upright through
+    # x = 20, where bone 0 is at depth 2, at depth 4 (its mean, 4, is nearer than 5)
+    p = np.array([[0, 0], [100, 0], [20, -10], [20, 10]], float)
+    depth = np.array([0.0, 10.0, 4.0, 4.0])
+    order = _draw_order(p, depth, np.array([[0, 1], [2, 3]]), 3.0, 4.0).tolist()
+    assert sorted(order) == list(range(6))
+    assert order.index(1) < order.index(0), "bone 0 is nearer at the crossing: drawn last"
+    for bone, ends in ((0, (0, 1)), (1, (2, 3))):       # dots over the ends of their bones
+        assert all(order.index(bone) < order.index(2 + j) for j in ends)
+    # far apart items: farthest first, whatever the input order
+    p2 = np.array([[0, 0], [50, 0], [100, 0]], float)
+    assert _draw_order(p2, np.array([1.0, 3.0, 2.0]), np.zeros((0, 2), int), 3, 4).tolist() == [1, 2, 0]
+    # a cycle of three bones (each over the next) still gives every item once
+    tri = np.array([[0, 0], [60, 0], [50, -10], [20, 40], [30, 40], [10, -10]], float)
+    d = np.array([0.0, 2.0, 0.0, 2.0, 0.0, 2.0])
+    order = _draw_order(tri, d, np.array([[0, 1], [2, 3], [4, 5]]), 3, 4).tolist()
+    assert sorted(order) == list(range(9))
+
+
+def test_box_pairs_finds_every_overlap():
+    """The sweep gives exactly the overlapping pairs that comparing all pairs gives."""
+    from skelframe.tools import render
+
+    rng = np.random.default_rng(5)
+    lo = rng.random((300, 2)) * 100
+    box = np.stack([lo[:, 0], lo[:, 0] + rng.random(300) * 8, lo[:, 1], lo[:, 1] + rng.random(300) * 8], 1)
+    box[:20, 0] = 3.0                                   # ties of left sides
+    original = render._PAIRS_PER_BLOCK
+    render._PAIRS_PER_BLOCK = 64                          # many blocks
+    try:
+        got = {tuple(sorted(q)) for i, j in render._box_pairs(box) for q in zip(i.tolist(), j.tolist())}
+    finally:
+        render._PAIRS_PER_BLOCK = original
+    want = {(i, j) for i, j in itertools.combinations(range(300), 2)
+            if box[i, 0] < box[j, 1] and box[j, 0] < box[i, 1]
+            and box[i, 2] < box[j, 3] and box[j, 2] < box[i, 3]}
+    assert got == want and len(want) > 100
+
+
+def _tall_mesh() -> Mesh:
+    v, f = icosphere(2)
+    return Mesh(v * [1.0, 3.0, 0.3], f)
+
+
+@pytest.mark.parametrize("kind", ["compare", "field"])
+def test_view_titles_of_narrow_views_fit(tmp_path, kind):
+    """Three narrow views on a small picture: no title runs off the picture or over another.
+
+    The titles are the sheet's (the preview's); nothing is drawn within 2 pixels of the
+    picture's sides, and each title's text lies over its own view's slot.
+    """
+    from skelframe.tools.sheet import Sheet, text_width
+
+    mesh = _tall_mesh()
+    sk = Skeleton(np.array([[0.0, -1.0, 0.0], [0.0, 1.0, 0.0]]), [-1, 0], names=("a", "b"))
+    views, size = ("front", "side", "top"), (420, 300)
+    kw = {"views": views, "size": size, "up": [0.1, 1.0, 0.05]}
+    if kind == "compare":
+        out = render_skeletons_compare(mesh, sk, sk, tmp_path / "p.png", **kw)
+        bar = None
+    else:
+        out = render_field(mesh, mesh.vertices[:, 1] * 1000.0, tmp_path / "p.png", skeleton=sk,
+                           label="harmonic", **kw)
+        bar = (-3000.0, 3000.0, "harmonic")
+    img = read_png(out)
+    assert (img[:, :2] == 1).all() and (img[:, -2:] == 1).all(), "something touches the edge"
+    frames = view_frames(mesh, views, skeletons=(sk,), up=kw["up"])
+    sheet = Sheet(frames, mesh.vertices, size, None, ["pred", "truth"] if bar is None else [],
+                  colourbar=bar)
+    for (lo, hi), text in zip(sheet.slots, sheet.view_texts):
+        assert text_width(sheet.view_font, text) <= hi - lo
+    # the title band: ink only inside the slots, with a gap at each boundary between them
+    band = img[int(sheet.view_title_y):int(sheet.panels[0].top) - 2]
+    ink = (band.min(axis=2) < 0.6).any(axis=0)
+    for (_, a), (b, _) in itertools.pairwise(sheet.slots):
+        assert a == pytest.approx(b)
+        assert not ink[int(a) - 1:int(a) + 1].any(), "a title runs over into the next view"
+
+
+def test_colour_bar_figures_and_caption_are_inside_the_picture(tmp_path):
+    """Long tick figures and a caption: all drawn, nothing cut at the picture's edge."""
+    mesh = ellipsoid()
+    values = mesh.vertices[:, 0] * 41234.5678 - 17.25
+    kw = {"views": ("front", "side"), "size": (720, 400)}
+    img = read_png(render_field(mesh, values, tmp_path / "a.png", label="harmonic field", **kw))
+    assert (img[:, -3:] == 1).all() and (img[:2] == 1).all() and (img[-2:] == 1).all()
+    from skelframe.tools.sheet import Sheet
+
+    frames = view_frames(mesh, kw["views"])
+    cb = Sheet(frames, mesh.vertices, kw["size"], None, [],
+               colourbar=(float(values.min()), float(values.max()), "harmonic field")).colourbar
+    assert len(cb.labels) >= 3 and cb.caption == "harmonic field"
+    assert cb.caption_x + cb.caption_h <= kw["size"][0] - 3
+    # the figures: dark text right of the bar, one run of rows per figure
+    x_text = int(np.ceil(cb.x + cb.bar_w + cb.tick_len))
+    figures = img[:, x_text:int(cb.caption_x)].max(axis=2) < 0.4
+    rows = np.flatnonzero(figures.any(axis=1))
+    assert len(np.split(rows, np.flatnonzero(np.diff(rows) > 1) + 1)) == len(cb.labels)
+    cols = np.flatnonzero(figures.any(axis=0))
+    assert x_text + cols.max() < cb.caption_x, "a figure runs into the caption"
+    # the caption: written upwards, beside the figures, inside the picture
+    caption = img[:, int(cb.caption_x):].max(axis=2) < 0.4
+    ys, xs = np.nonzero(caption)
+    assert len(xs) > 80, "the caption is not drawn"
+    assert np.ptp(ys) > 5 * np.ptp(xs) and ys.min() >= cb.top - 1 and ys.max() <= cb.bottom + 1
+
+
+def test_nice_ticks():
+    from skelframe.tools.sheet import nice_ticks, tick_labels
+
+    t, step = nice_ticks(0.0, 0.2, 8)
+    assert tick_labels(t, step) == ["0.00", "0.05", "0.10", "0.15", "0.20"]
+    assert tick_labels(*nice_ticks(-17.0, 123.0, 8)) == ["0", "20", "40", "60", "80", "100", "120"]
+    assert tick_labels(*nice_ticks(-0.3, 0.8, 5)) == ["-0.25", "0.00", "0.25", "0.50", "0.75"]
+    t, step = nice_ticks(0.0, 1.0, 6)
+    assert tick_labels(t, step) == ["0.0", "0.2", "0.4", "0.6", "0.8", "1.0"]
+    assert tick_labels(*nice_ticks(-1.0, 1.0, 3)) == ["-1", "0", "1"]
+    assert len(nice_ticks(5.0, 5.0, 8)[0]) == 2         # a constant field: its value, twice
+    assert tick_labels(*nice_ticks(0.0, 3e7, 4))[1] == "1e+07"
+
+
+def test_names_do_not_overlap(tmp_path):
+    """Fourteen joints in a tight column (a front view's spine): the names placed never
+    overlap, stay in their view, and the nearest joints' names come first."""
+    from skelframe.tools.render import _layer, _PREVIEW, _name_labels
+    from skelframe.tools.sheet import Sheet
+
+    mesh = ellipsoid()
+    right, up, fwd = _front(mesh)
+    n = 14
+    joints = np.array([(i / n - 0.5) * 0.6 * up + 0.002 * i * right + (0.01 * i - 0.1) * fwd
+                       for i in range(n)])
+    names = tuple(f"joint_{i:02d}" for i in range(n))
+    sk = Skeleton(joints, [-1] + list(range(n - 1)), names=names)
+    size = (500, 400)
+    frames = view_frames(mesh, ("front",), skeletons=(sk,), up="y", head=[3.0, 0, 0])
+    sheet = Sheet(frames, np.concatenate([mesh.vertices, joints]), size, None, ["other"])
+    labels = _name_labels(sheet, [_layer(sk, ["#43b05c"] * n, _PREVIEW, True)])
+    assert 2 <= len(labels) < n, "a crowded column: some names placed, some left out"
+    boxes = np.array([b for b, _, _ in labels])
+    for a, b in itertools.combinations(boxes, 2):
+        assert a[2] <= b[0] or b[2] <= a[0] or a[3] <= b[1] or b[3] <= a[1], "two names overlap"
+    (lo, hi), = sheet.slots
+    assert (boxes[:, 0] >= lo).all() and (boxes[:, 2] <= hi).all()
+    assert "joint_00" in [t for _, _, t in labels]        # the nearest joint keeps its name
+    # and the picture has dark text in every box
+    img = read_png(render_skeleton(mesh, sk, tmp_path / "p.png", views=("front",), size=size,
+                                   show_names=True, up="y", head=[3.0, 0, 0]))
+    for x0, y0, x1, y1 in boxes:
+        part = img[int(np.ceil(y0)):int(y1), int(np.ceil(x0)):int(x1)]
+        assert (part.max(axis=2) < 0.3).any()
+
+
+def test_place_labels():
+    from skelframe.tools.sheet import place_labels
+
+    pts = np.array([[50.0, 50.0], [52.0, 50.0], [200.0, 50.0]])
+    sizes = np.array([[40.0, 10.0]] * 3)
+    where = place_labels(pts, sizes, 4.0, 2.0, (0, 0, 300, 100))
+    assert where[0] == pytest.approx((56.0, 50 - 2.1 - 10)) and where[2] is not None
+    assert where[1] is not None and where[1] != where[0]
+    # no room at all: left out
+    assert place_labels(pts[:1], sizes[:1], 4.0, 2.0, (45, 45, 55, 55)) == [None]
 
 
 # ---------------------------------------------------------------------------------------
@@ -431,7 +740,7 @@ def test_png_exporter_does_not_import_matplotlib(fox, tmp_path):
 
 def test_culling_does_not_depend_on_what_the_mesh_has_cached(fox):
     # a face with a repeated vertex: the fresh and the cached paths once disagreed on culling
-    from skelframe.tools.render import _face_cross, _outward_sides
+    from skelframe.tools.raster import _face_cross, _outward_sides
 
     v = np.vstack([fox.vertices, fox.vertices[:1] + 1.0])
     f = np.vstack([fox.faces, [[0, 0, len(v) - 1]]])

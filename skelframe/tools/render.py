@@ -1,44 +1,40 @@
-"""Off-screen pictures of a mesh with skeletons or a scalar field (no display).
+"""Off-screen pictures of a mesh with skeletons or a scalar field (Pillow and numpy, no display).
 
-Two drawing back ends:
+One renderer draws all three pictures:
 
-* :func:`render_skeleton` (the ``png`` exporter's ``preview.png``) draws with **Pillow** and
-  numpy only and never imports matplotlib, so a preview takes a few tenths of a second
-  even in a fresh process.
+* :func:`render_skeleton`: the ``png`` exporter's ``preview.png``, one skeleton over its mesh;
+* :func:`render_skeletons_compare`: two skeletons of one mesh (``skelframe compare``, the
+  evaluation pictures), each in one colour;
+* :func:`render_field`: a scalar field as colours on the mesh, with a colour bar.
 
-  - *Mesh*: a numpy z-buffer (:func:`_zbuffer`, also :func:`raster_mesh`) scan-converts
-    every face at the pixel centres it covers (half-open, computed edge by edge: shared
-    edges have no cracks and no double pixels). Each fragment's key packs its depth (the
-    face's plane, quantised) above the face index, and ``np.minimum.at`` keeps the
-    nearest per pixel, the lower face index on a tie: no sort, the same picture bit for
-    bit on every run. Faces are flat-shaded (Lambert, two-sided, light near the camera),
-    whatever their number (``max_faces`` changes nothing here). When the mesh is closed
-    and consistently oriented (every directed edge once, its reverse once), the faces
-    turned away from the camera are hidden and are skipped (back-face culling, decided per
-    connected component from the sign of its volume): half the work, the same picture
-    but for a few pixels where a surface passes through itself.
-  - *Skeleton*: bones as lines with a dark outline, in the colour of their child joint;
-    joints as outlined dots coloured by :func:`joint_groups` (:data:`GROUP_COLOURS`); on
-    top of the surface, not hidden by it.
-  - Mesh and skeleton are drawn at twice the size and reduced with a box filter
-    (antialiasing; pictures above 4 Mpixel are drawn at their size). Then the text, at
-    full size with FreeType: the optional figure title, each view's title (where its
-    camera is: on one, two or three lines, or smaller, so that it is never clipped nor
-    over its neighbour's), the joint names on a white halo (``show_names``) and the
-    legend of the joint groups at the bottom. The font is DejaVu Sans, read from
-    matplotlib's data folder without importing matplotlib, else from the system, else
-    Pillow's default font. The PNG is encoded with numpy and zlib (rows "Up"-filtered).
+None of them imports matplotlib, so a picture takes a few tenths of a second even in a
+fresh process.
 
-* :func:`render_skeletons_compare` and :func:`render_field` (``skelframe compare``,
-  ``skelframe eval``) draw with matplotlib's Agg canvas: every function draws on its own
-  :class:`matplotlib.figure.Figure` (pyplot's global state is never touched, so this is
-  safe in threads and servers). Their mesh is drawn as flat-shaded triangles, farthest
-  first (painter's algorithm); meshes above ``max_faces`` triangles are first decimated
-  with open3d's quadric decimation (a fixed random subset of the faces if open3d cannot
-  be imported).
-
-In every picture the views share one scale, the skeletons are drawn over the surface, and
-the PNG is written atomically with mode ``0666 & ~umask``.
+* *Layout* (:class:`skelframe.tools.sheet.Sheet`): the figure title, each view's title
+  (where its camera is: on one, two or three lines, or smaller, so that it is never
+  clipped nor over its neighbour's), the views side by side at one scale, the legend at
+  the bottom, the colour bar on the right; every text is measured before it is placed.
+* *Mesh*: the numpy z-buffer of :mod:`skelframe.tools.raster` draws every face, whatever
+  their number (``max_faces`` changes nothing): flat-shaded (Lambert, two-sided, light
+  near the camera), faces turned away from the camera skipped on closed, consistently
+  oriented meshes. A field colours each face by the mean of its three vertices.
+* *Skeletons*: on top of the surface, not hidden by it. Bones are lines with a dark
+  outline, in the colour of their child joint; joints are outlined dots. They are drawn
+  back to front (painter's algorithm, :func:`_draw_order`): where two bones, a bone and
+  a dot, or two dots overlap in the picture, the one nearer the camera *at the place
+  where they overlap* is drawn last; a joint's dot covers the ends of its bones. Bones and
+  dots farther from the camera fade towards grey (up to half way, for the farthest), so
+  the near side stands out: in a side view the near legs are the bright ones. Two
+  skeletons (compare) are drawn one after the other, ``truth`` under ``pred``.
+* Mesh and skeletons are drawn at twice the size and reduced with a box filter
+  (antialiasing; pictures above 4 Mpixel are drawn at their size). Then the text, at full
+  size with FreeType: titles, the joint names on a white halo (``show_names``, placed so
+  that no two overlap: a name that finds no free place around its joint is left out, the
+  joints nearest the camera first), the legend and the colour bar's figures and caption.
+* The PNG is encoded by Pillow (zlib level 1: fast, a little larger) into a temporary file
+  that is then renamed over the target (:func:`skelframe.atomic.atomic_path`, mode
+  ``0666 & ~umask``). It holds the image and nothing else (no time, no text chunk), so
+  one input gives the same bytes on every run.
 
 How the views are chosen (:func:`view_frames`)
 ---------------------------------------------
@@ -62,25 +58,36 @@ How the views are chosen (:func:`view_frames`)
 """
 from __future__ import annotations
 
-import functools
-import itertools
-import os
+import heapq
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from ..artifacts import Mesh, Skeleton
 from ..atomic import atomic_path
+from . import raster
+from .raster import raster_mesh
+from .sheet import Sheet, font, line_height
 
 __all__ = ["render_skeleton", "render_field", "render_skeletons_compare", "view_frames",
-           "decimate", "joint_groups", "VIEWS", "GROUP_COLOURS"]
+           "decimate", "joint_groups", "raster_mesh", "VIEWS", "GROUP_COLOURS", "COLOURMAPS"]
 
 VIEWS = ("front", "side", "top")
 #: colour of each joint group (:func:`joint_groups`)
 GROUP_COLOURS = {"trunk": "#f2a81d", "left": "#2f7de1", "right": "#e0433a", "other": "#43b05c"}
-_MESH_RGB = np.array([0.80, 0.81, 0.84])
 _TRUNK = {"head", "neck", "spine", "chest", "hips", "hip", "pelvis", "tail", "root", "torso", "jaw"}
-_DPI = 100
+_EDGE = "#1a1a1a"
+_VIEW_TITLE = "#333333"
+_TEXT = "#111111"
+#: what the farthest bones and dots fade towards, and how far (0: not at all, 1: all the way)
+_FADE_TO = np.array([214.0, 216.0, 222.0])
+_FADE = 0.5
+#: supersampling factor of the shapes, and the largest picture (pixels) that gets it
+_SUPERSAMPLE = 2
+_SUPERSAMPLE_MAX_PIXELS = 4_000_000
+#: the PNG's zlib level: 1 encodes about twice as fast as the default 6, files ~10 % larger
+_PNG_LEVEL = 1
 
 
 # ---------------------------------------------------------------------------------------
@@ -88,6 +95,9 @@ _DPI = 100
 # ---------------------------------------------------------------------------------------
 def decimate(mesh: Mesh, max_faces: int) -> tuple[np.ndarray, np.ndarray]:
     """At most ``max_faces`` triangles that look like ``mesh`` at preview size.
+
+    The pictures of this module do not need it (the z-buffer draws every face); it is kept
+    for callers that want a lighter mesh.
 
     Parameters
     ----------
@@ -289,16 +299,6 @@ def view_frames(mesh: Mesh, views=("front", "side"), skeletons=(), up=None,
     return out
 
 
-def _describe(frame: np.ndarray) -> str:
-    """``camera +Z, up +Y`` when the frame is axis-aligned."""
-    def ax(d):
-        k = int(np.argmax(np.abs(d)))
-        if abs(d[k]) > 0.999:
-            return ("+" if d[k] > 0 else "-") + "XYZ"[k]
-        return "(" + ", ".join(f"{x:.2f}" for x in d) + ")"
-    return f"camera {ax(-frame[2])}, up {ax(frame[1])}"
-
-
 def joint_groups(sk: Skeleton) -> list[str]:
     """Colour group of every joint: ``left``, ``right``, ``trunk`` or ``other``.
 
@@ -322,349 +322,561 @@ def joint_groups(sk: Skeleton) -> list[str]:
     return out
 
 
+# ---------------------------------------------------------------------------------------
+# colour maps
+# ---------------------------------------------------------------------------------------
+#: the colour maps :func:`render_field` knows without matplotlib: 33 evenly spaced samples
+#: of matplotlib's tables (sRGB, hex), linearly interpolated between (within 3/255 of
+#: matplotlib's own colours; cividis within 6/255). ``gray`` (``grey``) runs from black to
+#: white; a name ending in ``_r`` is the reversed map.
+COLOURMAPS = {
+    "viridis": (
+        "440154 470d60 48186a 482374 472d7b 453781 424086 3e4989 3b528b 375b8d 33638d 2f6b8e "
+        "2c728e 297a8e 26828e 23898e 21918c 1f978b 1f9f88 21a685 27ad81 31b57b 3dbc74 4cc26c "
+        "5cc863 6ece58 81d34d 95d840 aadc32 c0df25 d5e21a eae51a fde725"
+    ),
+    "plasma": (
+        "0d0887 220690 310597 3f049c 4c02a1 5901a5 6600a7 7201a8 7e03a8 8a09a5 9511a1 a01a9c "
+        "aa2395 b32c8e bc3587 c43e7f cc4778 d24f71 d9586a df6263 e56b5d eb7556 f07f4f f48948 "
+        "f89441 fb9f3a fdab33 feb72d fdc328 fcd025 f9dd25 f5eb27 f0f921"
+    ),
+    "inferno": (
+        "000004 040312 0b0724 150b37 210c4a 2f0a5b 3d0965 4a0c6b 57106e 64156e 71196e 7d1e6d "
+        "8a226a 972766 a32c61 b0315b bc3754 c63d4d d04545 da4e3c e35933 eb6429 f1711f f67e14 "
+        "f98c0a fb9b06 fcaa0f fbba1f f9c932 f5d949 f2e865 f3f586 fcffa4"
+    ),
+    "magma": (
+        "000004 030312 0a0822 130d34 1d1147 29115a 36106b 440f76 51127c 5d177f 6a1c81 762181 "
+        "832681 902a81 9c2e7f aa337d b73779 c23b75 cf4070 db476a e55064 ee5b5e f4695c f9785d "
+        "fb8761 fd9668 fea571 feb47b fec287 fed194 fde0a1 fceeb0 fcfdbf"
+    ),
+    "cividis": (
+        "00224e 00285b 002e6a 053371 1a386f 273e6e 32436d 3b496c 434e6c 4b546c 535a6d 5a5f6e "
+        "61656f 686a71 6f7073 767676 7d7c78 838179 8b8778 928d78 9a9376 a29975 aaa073 b3a670 "
+        "bbad6d c3b369 ccba64 d4c15f ddc858 e6d051 efd748 f8df3c fee838"
+    ),
+    "turbo": (
+        "30123b 392a73 4040a2 4456c7 466be3 4680f6 4294ff 37a8fa 28bceb 1ccdd8 18ddc2 1fe9af "
+        "32f298 4ef97d 6dfe62 8bff4b a4fc3c b7f735 cbed34 dde037 ecd13a f7c13a fdae35 fe992c "
+        "fb8122 f56918 ec530f e14109 d23105 c12302 ac1701 950d01 7a0403"
+    ),
+    "coolwarm": (
+        "3b4cc0 445acc 4e68d8 5875e1 6282ea 6c8ff1 779af7 82a6fb 8db0fe 98b9ff a3c2fe aec9fc "
+        "b9d0f9 c3d5f4 ccd9ed d5dbe5 dddcdc e4d9d2 ebd3c6 f1cdba f4c5ad f7bca1 f7b194 f7a688 "
+        "f49a7b f18d6f ec7f63 e57058 de614d d55042 cb3e38 c0282f b40426"
+    ),
+    "gray": "000000 ffffff",
+}
+
+
+def _colourmap(name: str):
+    """``name``'s colours: a function from (k,) values in [0, 1] to (k, 3) float in [0, 1].
+
+    The maps of :data:`COLOURMAPS` need nothing; any other name is looked up in
+    matplotlib's colormaps when matplotlib is installed.
+
+    Raises
+    ------
+    ValueError
+        Unknown name.
+    """
+    if not isinstance(name, str):
+        raise ValueError(f"cmap must be a colour map name, got {name!r}")
+    base, reverse = (name[:-2], True) if name.endswith("_r") else (name, False)
+    base = "gray" if base == "grey" else base
+    if base in COLOURMAPS:
+        knots = np.array([[int(s[i:i + 2], 16) for i in (0, 2, 4)]
+                          for s in COLOURMAPS[base].split()], dtype=np.float64) / 255.0
+        knots = knots[::-1] if reverse else knots
+        xs = np.linspace(0.0, 1.0, len(knots))
+        return lambda x: np.stack([np.interp(x, xs, knots[:, c]) for c in range(3)], axis=1)
+    known = f"{', '.join(sorted(COLOURMAPS))} (or their _r reverses)"
+    try:
+        import matplotlib
+    except ImportError:
+        raise ValueError(f"unknown colour map {name!r}: use one of {known}, or install "
+                         "matplotlib for its other maps") from None
+    try:
+        cm = matplotlib.colormaps[name]
+    except (KeyError, ValueError):
+        raise ValueError(f"unknown colour map {name!r}: neither one of {known} nor one of "
+                         "matplotlib's") from None
+    return lambda x: np.asarray(cm(np.asarray(x, dtype=float)), dtype=np.float64)[:, :3]
+
+
+def _rgb255(colour) -> np.ndarray:
+    """(3,) float in [0, 255] of ``#rrggbb``."""
+    return np.array([int(colour[i:i + 2], 16) for i in (1, 3, 5)], dtype=np.float64)
+
 
 # ---------------------------------------------------------------------------------------
-# z-buffer
+# skeletons: painter's order
 # ---------------------------------------------------------------------------------------
-_NO_FACE = np.iinfo(np.int64).max
-#: the z-buffer works on chunks of about this many faces, rows and fragments: its
-#: temporaries stay small (in cache, and reused by the allocator instead of page-faulted)
-_FACES_PER_CHUNK = 1 << 13
-_ROWS_PER_CHUNK = 1 << 14
-_FRAGMENTS_PER_CHUNK = 1 << 15
+class _Style(NamedTuple):
+    """Sizes (full-size pixels at 1600 x 900) of a skeleton's strokes."""
+
+    outline: float = 5.0   #: a bone with its dark outline
+    width: float = 2.8     #: the bone's colour inside
+    radius: float = 3.7    #: a joint's dot
+    edge: float = 1.1      #: the dot's outline
 
 
-def _face_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """(m, 3) unit normals (zero for degenerate faces)."""
-    n = _face_cross(v, f)
-    ln = np.sqrt(np.einsum("ij,ij->i", n, n))[:, None]
-    return np.divide(n, ln, out=np.zeros_like(n), where=ln > 0)
+class _Layer(NamedTuple):
+    """One skeleton as drawn: ``joints (j, 3)``, ``bones (b, 2)`` (parent, child),
+    ``colours (j, 3)`` in [0, 255] (a bone takes its child's), its style and names."""
+
+    joints: np.ndarray
+    bones: np.ndarray
+    colours: np.ndarray
+    style: _Style
+    names: tuple
 
 
-def _face_cross(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """(m, 3) ``(v1 - v0) x (v2 - v0)``: twice the area along the normal."""
-    x, y, z = (np.ascontiguousarray(v[:, k]) for k in range(3))
-    a, b, c = f[:, 0], f[:, 1], f[:, 2]
-    ux, uy, uz = x[b] - x[a], y[b] - y[a], z[b] - z[a]
-    wx, wy, wz = x[c] - x[a], y[c] - y[a], z[c] - z[a]
-    return np.stack([uy * wz - uz * wy, uz * wx - ux * wz, ux * wy - uy * wx], axis=1)
+#: pairs per block of the pairwise overlap test: its temporaries stay below a few MB
+#: whatever the skeleton's size
+_PAIRS_PER_BLOCK = 1 << 16
 
 
-def _components(n: int, f: np.ndarray) -> np.ndarray:
-    """(n,) a label per vertex, the same for the vertices of one connected component.
+def _closest(p0, p1, q0, q1):
+    """Closest points of the 2-D segments ``p0 p1`` and ``q0 q1``, pair by pair.
 
-    Union-find in numpy: hook every root to the smallest root it shares an edge with, then
-    jump pointers to the roots, until no edge joins two roots (a few rounds on a mesh).
-    """
-    lab = np.arange(n)
-    u = np.concatenate([f[:, 0], f[:, 1]])
-    w = np.concatenate([f[:, 1], f[:, 2]])
-    while len(u):
-        lu, lw = lab[u], lab[w]
-        differ = lu != lw
-        if not differ.any():
-            break
-        u, w, lu, lw = u[differ], w[differ], lu[differ], lw[differ]
-        np.minimum.at(lab, np.maximum(lu, lw), np.minimum(lu, lw))
-        while True:
-            up = lab[lab]
-            if np.array_equal(up, lab):
-                break
-            lab = up
-    return lab
-
-
-def _outward_sides(v: np.ndarray, f: np.ndarray, cross: np.ndarray,
-                   known: dict | None = None) -> np.ndarray | None:
-    """Which side of each face is out of the mesh, if the mesh says so unambiguously.
-
-    When every directed edge (a, b) of the faces appears once and (b, a) once too, the
-    mesh is closed and consistently oriented: every connected component is then a closed
-    surface whose signed volume tells whether its faces' normals point out (+1) or in
-    (-1). From outside (an orthographic camera always is), the first surface a ray meets
-    is then one it enters, so the faces turned away from the camera are hidden and need
-    not be drawn (back-face culling: about half the work).
-
-    ``known``: the :class:`Mesh`'s cached properties (``mesh.__dict__``); its
-    ``edge_counts`` and ``components``, when a stage computed them, save the work (the
-    answer is the same).
-
-    Returns
-    -------
-    (m,) float64 or None
-        +1 / -1 per face, 0 where its component has no clear volume; None when the mesh is
-        not closed and consistently oriented (then every face is drawn).
-    """
-    n, m = len(v), len(f)
-    known = known or {}
-    if m == 0 or n >= 2**31:
-        return None
-    a, b, c = f[:, 0], f[:, 1], f[:, 2]
-    if ((a == b) | (b == c) | (a == c)).any():       # a face with a repeated vertex: no culling,
-        return None                                   # whatever the mesh has cached
-    src = np.concatenate([a, b, c])
-    dst = np.concatenate([b, c, a])
-    edges = np.sort(src * n + dst)
-    if (edges[1:] == edges[:-1]).any():              # a directed edge twice: not oriented
-        return None
-    counts = known.get("edge_counts")
-    if counts is not None:                            # every side shared by two faces
-        if not (np.asarray(counts[1]) == 2).all():
-            return None
-    elif not np.array_equal(edges, np.sort(dst * n + src)):
-        return None
-    labels = known.get("components")
-    labels = _components(n, f) if labels is None else np.asarray(labels[1])
-    comp = labels[a]
-    # 6 x the signed volume of (centre, a, b, c); the centre keeps the terms small
-    vol = np.einsum("ij,ij->i", v[a] - v.mean(axis=0), cross)
-    total = np.bincount(comp, weights=vol, minlength=n)
-    size = np.bincount(comp, weights=np.abs(vol), minlength=n)
-    side = np.where(np.abs(total) > 1e-6 * size, np.sign(total), 0.0)
-    return side[comp]
-
-
-def _shade(v: np.ndarray, f: np.ndarray, frame: np.ndarray, ambient: float = 0.3,
-           normals: np.ndarray | None = None) -> np.ndarray:
-    """(m,) Lambert intensity in [ambient, 1] of each face, two-sided, light near the camera."""
-    n = _face_normals(v, f) if normals is None else normals
-    right, up, fwd = frame
-    light = -fwd + 0.5 * up - 0.35 * right
-    light /= np.linalg.norm(light)
-    return ambient + (1.0 - ambient) * np.abs(n @ light)
-
-
-def _chunks(counts: np.ndarray, limit: int) -> list[tuple[int, int]]:
-    """Consecutive ranges of ``counts`` summing to about ``limit`` each (at least one entry)."""
-    if not len(counts):
-        return []
-    cum = np.cumsum(counts)
-    total = int(cum[-1])
-    if total <= limit:
-        return [(0, len(counts))]
-    cuts = np.searchsorted(cum, np.arange(1, total // limit + 1) * limit, side="right")
-    edges = np.unique(np.concatenate([[0], cuts, [len(counts)]]))
-    return [(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
-
-
-def _zbuffer(X: np.ndarray, Y: np.ndarray, Z: np.ndarray, faces: np.ndarray, w: int,
-             h: int, out: np.ndarray | None = None) -> tuple[np.ndarray, int]:
-    """The nearest face of every pixel.
-
-    Pixel ``(row, col)`` has its centre at ``(col + 0.5, row + 0.5)``. A face covers the
-    pixel centres inside it, half-open: a centre exactly on an edge shared by two faces
-    belongs to one of them (the one on its right, or below), so a closed mesh shows no
-    cracks. Each face is split at its middle corner into two trapezoids whose rows are
-    spans between two edges; an edge's crossing of a row is computed from the edge alone
-    (upper end first), so the two faces sharing it agree to the last bit.
-
-    Every covered pixel centre is a fragment whose key packs the depth (the face's plane,
-    quantised) above the face index: the smallest key of a pixel is its nearest face, the
-    lower index on a tie (``np.minimum.at``; no sort), so the result is the same on every
-    run. The work goes in chunks of faces, rows and fragments, so the temporaries are small.
+    Ericson, *Real-Time Collision Detection* (2005), 5.1.9, with numpy: a segment may be a
+    single point; for crossing segments the distance is 0 at the crossing.
 
     Parameters
     ----------
-    X, Y : (n,) float64
-        Vertex positions in pixels, within ``[0, w] x [0, h]``; ``Y`` grows downwards.
-    Z : (n,) float64
-        Depth: larger is farther.
-    faces : (m, 3) int
-    w, h : int
-        Picture size in pixels.
-    out : (>= h * w,) int64, optional
-        Scratch memory for the result (reused between pictures).
+    p0, p1, q0, q1 : (k, 2) float
 
     Returns
     -------
-    winner : (h * w,) int64
-        Face index of each pixel, row after row; ``2**bits - 1`` (``>= m``) where no face.
-    bits : int
-        ``winner < 2**bits``.
+    s, t : (k,) float
+        Where the closest points are along each segment, in [0, 1].
+    dist : (k,) float
     """
-    t = np.asarray(faces, dtype=np.int64)
-    m = len(t)
-    bits = max(1, int(m).bit_length())
-    best = np.empty(h * w, dtype=np.int64) if out is None else out[:h * w]
-    best.fill(_NO_FACE)
-    if m:
-        # key = depth * 2**bits + face; depth in [0, 2**depth_bits), the headroom bits make
-        # sure that stepping along a span can never overflow
-        depth_bits = 62 - bits - (int(max(w, h)).bit_length() + 1)
-        zmin, zmax = float(Z.min()), float(Z.max())
-        qs = 2.0 ** (depth_bits - 1) / ((zmax - zmin) or 1.0)
-        for k in range(0, m, _FACES_PER_CHUNK):
-            _scan(X, Y, (Z - zmin) * qs + 2.0 ** (depth_bits - 2), t[k:k + _FACES_PER_CHUNK],
-                  k, w, bits, depth_bits, best)
-    best &= (1 << bits) - 1
-    return best, bits
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a = np.einsum("ij,ij->i", d1, d1)
+    e = np.einsum("ij,ij->i", d2, d2)
+    f = np.einsum("ij,ij->i", d2, r)
+    c = np.einsum("ij,ij->i", d1, r)
+    b = np.einsum("ij,ij->i", d1, d2)
+    tiny = 1e-12
+    pa, pe = a > tiny, e > tiny
+    a_ = np.where(pa, a, 1.0)
+    e_ = np.where(pe, e, 1.0)
+    denom = a * e - b * b
+    general = pa & pe & (denom > 1e-12 * a_ * e_)      # not parallel
+    s = np.where(general, np.clip((b * f - c * e) / np.where(general, denom, 1.0), 0, 1), 0.0)
+    t = (b * s + f) / e_
+    below, above = t < 0, t > 1
+    t = np.clip(t, 0, 1)
+    s = np.where(below, np.clip(-c / a_, 0, 1), np.where(above, np.clip((b - c) / a_, 0, 1), s))
+    s = np.where(pa, s, 0.0)
+    s = np.where(pe, s, np.where(pa, np.clip(-c / a_, 0, 1), 0.0))
+    t = np.where(pe, t, 0.0)
+    gap = p0 + d1 * s[:, None] - q0 - d2 * t[:, None]
+    return s, t, np.sqrt(np.einsum("ij,ij->i", gap, gap))
 
 
-def _scan(X, Y, Q, t, first_face: int, w: int, bits: int, depth_bits: int,
-          best: np.ndarray) -> None:
-    """Scan-convert faces ``t`` (indices from ``first_face``) into ``best`` (:func:`_zbuffer`).
+def _box_pairs(box: np.ndarray):
+    """The pairs of overlapping boxes, in blocks (sort and sweep along x).
 
-    ``Q`` is the vertices' depth in key units, within ``[2**(d-2), 3 * 2**(d-2)]``.
+    Sorted by their left side, each box meets the boxes after it whose left side is left of
+    its right side; of those, the ones that overlap it along y too are kept. The work is
+    about the number of pairs that overlap along x, not the square of the number of boxes.
+
+    Parameters
+    ----------
+    box : (k, 4) float
+        ``x0, x1, y0, y1`` per box.
+
+    Yields
+    ------
+    i, j : (q,) int64
+        Indices of overlapping boxes, ``i != j``, each pair once; at most about
+        :data:`_PAIRS_PER_BLOCK` candidates are looked at per block.
     """
-    m = len(t)
-    # corners sorted by Y (a sorting network, no argsort)
-    i0, i1, i2 = t[:, 0], t[:, 1], t[:, 2]
-    s = Y[i1] < Y[i0]
-    i0, i1 = np.where(s, i1, i0), np.where(s, i0, i1)
-    s = Y[i2] < Y[i1]
-    i1, i2 = np.where(s, i2, i1), np.where(s, i1, i2)
-    s = Y[i1] < Y[i0]
-    i0, i1 = np.where(s, i1, i0), np.where(s, i0, i1)
-    x0, x1, x2 = X[i0], X[i1], X[i2]
-    y0, y1, y2 = Y[i0], Y[i1], Y[i2]
+    k = len(box)
+    order = np.argsort(box[:, 0], kind="stable")
+    end = np.searchsorted(box[order, 0], box[order, 1], side="left")
+    counts = np.maximum(end - np.arange(1, k + 1), 0)
+    for a, b in raster._chunks(counts, _PAIRS_PER_BLOCK):
+        cnt = counts[a:b]
+        total = int(cnt.sum())
+        if not total:
+            continue
+        first = np.repeat(np.arange(a, b), cnt)
+        second = np.arange(total) - np.repeat(np.cumsum(cnt) - cnt, cnt) + first + 1
+        i, j = order[first], order[second]
+        both = (box[i, 2] < box[j, 3]) & (box[j, 2] < box[i, 3])
+        yield i[both], j[both]
 
-    def edge(xa, ya, xb, yb):
-        """``(c, s)``: the edge crosses row ``r`` (centre ``r + 0.5``) at ``c + r * s + 0.5``."""
-        dy = yb - ya
-        sl = np.divide(xb - xa, dy, out=np.zeros_like(dy), where=dy > 0)
-        return xa - ya * sl + 0.5 * sl - 0.5, sl
 
-    c02, s02 = edge(x0, y0, x2, y2)   # the long edge
-    c01, s01 = edge(x0, y0, x1, y1)   # the upper trapezoid's other edge
-    c12, s12 = edge(x1, y1, x2, y2)   # the lower one's
-    long_left = c02 + (y1 - 0.5) * s02 + 0.5 < x1
-    # the face's plane: depth at pixel (col, row) = A + qx * col + qy * row
-    q0 = Q[i0]
-    ax, ay, bx, by = x1 - x0, y1 - y0, x2 - x0, y2 - y0
-    az, bz = Q[i1] - q0, Q[i2] - q0
-    a2 = ax * by - ay * bx
-    inv = np.divide(1.0, a2, out=np.zeros_like(a2), where=a2 != 0)
-    qx = (az * by - bz * ay) * inv
-    qy = (ax * bz - bx * az) * inv
-    A = q0 + qx * (0.5 - x0) + qy * (0.5 - y0)
-    unit = 1 << bits
-    step = np.rint(np.clip(qx, -2.0 ** (depth_bits - 1), 2.0 ** (depth_bits - 1)))
-    step = step.astype(np.int64) * unit           # key step from one pixel to the next
-    r0 = np.ceil(y0 - 0.5).astype(np.int64)
-    r1 = np.ceil(y1 - 0.5).astype(np.int64)
-    r2 = np.ceil(y2 - 0.5).astype(np.int64)
-    # trapezoids: rows [r0, r1) between edges 02 and 01, rows [r1, r2) between 02 and 12
-    nr = np.concatenate([r1 - r0, r2 - r1])
-    keep = np.flatnonzero(nr > 0)
-    nr = nr[keep]
-    face = keep % m
-    lower = keep >= m
-    ll = long_left[face]
-    co = np.where(lower, c12[face], c01[face])
-    so = np.where(lower, s12[face], s01[face])
-    cL, sL = c02[face], s02[face]
-    cl, sl = np.where(ll, cL, co), np.where(ll, sL, so)
-    cr, sr = np.where(ll, co, cL), np.where(ll, so, sL)
-    first = np.where(lower, r1[face], r0[face])
-    top = 2.0 ** depth_bits - 1
-    for ta, tb in _chunks(nr, _ROWS_PER_CHUNK):
-        # one entry per (trapezoid, row): the span [a, b) of pixel centres
-        cnt = nr[ta:tb]
-        ti = np.repeat(np.arange(ta, tb), cnt)
-        row = np.take(first[ta:tb] - (np.cumsum(cnt) - cnt), ti - ta)
-        row += np.arange(len(ti))
-        rowf = row.astype(np.float64)
-        a = np.take(sl, ti)
-        a *= rowf
-        a += np.take(cl, ti)
-        np.ceil(a, out=a)
-        np.clip(a, 0, w, out=a)
-        b = np.take(sr, ti)
-        b *= rowf
-        b += np.take(cr, ti)
-        np.ceil(b, out=b)
-        np.clip(b, 0, w, out=b)
-        fi = np.take(face, ti)
-        q = np.take(qx, fi)
-        q *= a
-        q += np.take(A, fi)
-        rowf *= np.take(qy, fi)
-        q += rowf
-        np.clip(q, 0, top, out=q)
-        key0 = q.astype(np.int64)
-        key0 *= unit
-        key0 += fi + first_face
-        dk = np.take(step, fi)
-        b -= a
-        n = b.astype(np.int64)
-        np.maximum(n, 0, out=n)
-        pix0 = row * w
-        pix0 += a.astype(np.int64)
-        for ra, rb in _chunks(n, _FRAGMENTS_PER_CHUNK):
-            # one entry per fragment: row start + offset (wrapping int64 arithmetic: the
-            # offset terms cancel exactly)
-            cn = n[ra:rb]
-            start = np.cumsum(cn) - cn
-            F = int(start[-1] + cn[-1])
-            if F == 0:
+def _draw_order(p: np.ndarray, depth: np.ndarray, bones: np.ndarray, bone_reach: float,
+                dot_reach: float) -> np.ndarray:
+    """Painter's order of a skeleton's bones and dots: each drawn after what it hides.
+
+    Every bone and every dot is an item. Wherever two items overlap in the picture (their
+    centre lines come closer than their reaches), the one farther from the camera at the
+    closest points must be drawn first; a dot is drawn after the bones that end at it (it
+    covers their ends). Bones sharing a joint do not constrain each other (their overlap is
+    under that joint's dot). The items are then taken farthest first (a bone's depth: the
+    mean of its ends'; ties by index, bones before dots) among those whose constraints are
+    met; a cycle of constraints (three bones over one another in a ring) is broken at its
+    farthest item. Comparing depths where the items overlap, not their mean depths, keeps
+    a long bone that passes in front of another in front even when its far end is far.
+
+    Parameters
+    ----------
+    p : (j, 2) float
+        Joints in pixels.
+    depth : (j,) float
+        Joints' depth along the viewing direction (larger: farther).
+    bones : (b, 2) int
+        Joint pairs.
+    bone_reach : float
+        Half the width of a drawn bone (outline included), in pixels.
+    dot_reach : float
+        A dot's radius, in pixels.
+
+    Returns
+    -------
+    (b + j,) int64
+        The items in drawing order: bone ``i`` as ``i``, joint ``i``'s dot as ``b + i``.
+    """
+    p = np.asarray(p, dtype=np.float64)
+    depth = np.asarray(depth, dtype=np.float64)
+    bones = np.asarray(bones, dtype=np.int64).reshape(-1, 2)
+    nb, nj = len(bones), len(p)
+    n = nb + nj
+    ends = np.concatenate([bones, np.stack([np.arange(nj)] * 2, axis=1)])   # (n, 2) joints
+    key = depth[ends].mean(axis=1)
+    reach = np.concatenate([np.full(nb, bone_reach), np.full(nj, dot_reach)])
+    tol = 1e-9 * max(float(np.abs(depth).max()) if nj else 0.0, 1e-300)
+    succ: list[list[int]] = [[] for _ in range(n)]
+    indeg = np.zeros(n, dtype=np.int64)
+    for i, (u, v) in enumerate(bones):               # a dot covers the ends of its bones
+        for d in {int(u), int(v)}:
+            succ[i].append(nb + d)
+            indeg[nb + d] += 1
+    lo = p[ends].min(axis=1) - reach[:, None]
+    hi = p[ends].max(axis=1) + reach[:, None]
+    for x, y in _box_pairs(np.stack([lo[:, 0], hi[:, 0], lo[:, 1], hi[:, 1]], axis=1)):
+        ex, ey = ends[x], ends[y]
+        apart = ~((ex[:, :1] == ey).any(axis=1) | (ex[:, 1:] == ey).any(axis=1))
+        x, y, ex, ey = x[apart], y[apart], ex[apart], ey[apart]
+        s, t, dist = _closest(p[ex[:, 0]], p[ex[:, 1]], p[ey[:, 0]], p[ey[:, 1]])
+        hit = dist < reach[x] + reach[y]
+        dx = depth[ex[:, 0]] + s * (depth[ex[:, 1]] - depth[ex[:, 0]])
+        dy = depth[ey[:, 0]] + t * (depth[ey[:, 1]] - depth[ey[:, 0]])
+        for a, b, da, db in zip(x[hit].tolist(), y[hit].tolist(), dx[hit].tolist(), dy[hit].tolist()):
+            if da > db + tol:
+                succ[a].append(b)
+                indeg[b] += 1
+            elif db > da + tol:
+                succ[b].append(a)
+                indeg[a] += 1
+    heap = [(-float(key[i]), i) for i in range(n) if indeg[i] == 0]
+    heapq.heapify(heap)
+    done = np.zeros(n, dtype=bool)
+    order: list[int] = []
+    while len(order) < n:
+        if not heap:                                   # a cycle: its farthest item goes first
+            rest = np.flatnonzero(~done)
+            i = int(rest[np.argmax(key[rest])])
+            heap.append((-float(key[i]), i))
+        _, i = heapq.heappop(heap)
+        if done[i]:
+            continue
+        done[i] = True
+        order.append(i)
+        for j in succ[i]:
+            indeg[j] -= 1
+            if indeg[j] == 0 and not done[j]:
+                heapq.heappush(heap, (-float(key[j]), j))
+    return np.array(order, dtype=np.int64)
+
+
+def _fade_range(layers, frame) -> tuple[float, float]:
+    """``(nearest depth, depth span)`` over which the skeletons fade in the view ``frame``.
+
+    The span is the joints' depth range, but at least half the skeletons' largest extent:
+    a skeleton that is nearly flat in this view (a biped from the front) hardly fades.
+    """
+    joints = [layer.joints for layer in layers if len(layer.joints)]
+    if not joints:
+        return 0.0, 1.0
+    j = np.concatenate(joints)
+    d = j @ frame[2]
+    extent = float(np.max(np.ptp(j, axis=0)))
+    span = max(float(np.ptp(d)), 0.5 * extent)
+    return float(d.min()), span if span > 0 else 1.0
+
+
+def _faded(rgb: np.ndarray, amount) -> tuple:
+    """``rgb`` (3,) in [0, 255] moved ``amount`` of the way towards :data:`_FADE_TO`, as a Pillow ink."""
+    c = np.rint(rgb + (_FADE_TO - rgb) * amount).astype(int)
+    return (int(c[0]), int(c[1]), int(c[2]), 255)
+
+
+def _draw_layer(draw, layer: _Layer, panel, offset, k: float, ss: int, fade_ref) -> None:
+    """One skeleton in painter's order (:func:`_draw_order`), farther items faded.
+
+    ``offset``: the full-size pixel position of the drawing's top-left corner; the drawing
+    is ``ss`` times the full size.
+    """
+    if not len(layer.joints):
+        return
+    st = layer.style
+    p = (panel.project(layer.joints) - offset) * ss
+    depth = panel.depth(layer.joints)
+    wo = max(1, round(st.outline * k * ss))
+    wi = max(1, round(st.width * k * ss))
+    r = st.radius * k * ss
+    ew = max(1, round(st.edge * k * ss))
+    bones = layer.bones
+    nb = len(bones)
+    near, span = fade_ref
+    order = _draw_order(p, depth, bones, wo / 2, r)
+    edge = _rgb255(_EDGE)
+    for item in order.tolist():
+        if item < nb:
+            a, b = bones[item]
+            amount = _FADE * min(max((0.5 * (depth[a] + depth[b]) - near) / span, 0.0), 1.0)
+            seg = ((float(p[a, 0]), float(p[a, 1])), (float(p[b, 0]), float(p[b, 1])))
+            draw.line(seg, fill=_faded(edge, amount), width=wo)
+            draw.line(seg, fill=_faded(layer.colours[b], amount), width=wi)
+        else:
+            j = item - nb
+            amount = _FADE * min(max((depth[j] - near) / span, 0.0), 1.0)
+            x, y = float(p[j, 0]), float(p[j, 1])
+            draw.ellipse((x - r, y - r, x + r, y + r), fill=_faded(layer.colours[j], amount),
+                         outline=_faded(edge, amount), width=ew)
+
+
+def _draw_handle(draw, centre, colour: str, style: _Style, k: float, ss: int) -> None:
+    """A legend handle at ``centre`` (pixels of the drawing): a short bone with its dot."""
+    x, y = centre
+    rgb = _rgb255(colour)
+    wo = max(1, round(style.outline * k * ss))
+    wi = max(1, round(style.width * k * ss))
+    r = style.radius * k * ss
+    ew = max(1, round(style.edge * k * ss))
+    seg = ((x - 11 * k * ss, y), (x + 11 * k * ss, y))
+    draw.line(seg, fill=_EDGE, width=wo)
+    draw.line(seg, fill=_faded(rgb, 0.0), width=wi)
+    draw.ellipse((x - r, y - r, x + r, y + r), fill=_faded(rgb, 0.0), outline=_EDGE, width=ew)
+
+
+def _reach(layers, k: float) -> float:
+    """How far (full-size pixels) the strokes of ``layers`` reach out of their joints."""
+    return max((max(L.style.outline / 2, L.style.radius + L.style.edge) for L in layers),
+               default=5.0) * k
+
+
+# ---------------------------------------------------------------------------------------
+# the picture
+# ---------------------------------------------------------------------------------------
+def _name_labels(sheet: Sheet, layers) -> list[tuple[tuple, tuple, str]]:
+    """The joint names to write and where: ``(box, origin, text)`` per label.
+
+    Per view, the joints nearest the camera are placed first, each at the first free place
+    around its dot (:func:`skelframe.tools.sheet.place_labels`); a name that finds none is
+    left out. ``box`` is ``(x0, y0, x1, y1)``, the text's ink with its halo, inside the
+    view's slot; ``origin`` is where to draw the text with anchor ``"lt"``.
+    """
+    from .sheet import place_labels
+
+    k = sheet.k
+    fnt = font(9 * k)
+    halo = max(1, round(1.5 * k))
+    radius = max((L.style.radius + L.style.edge for L in layers), default=3.7) * k
+    out = []
+    for panel, (lo, hi) in zip(sheet.panels, sheet.slots):
+        pts, dep, texts = [], [], []
+        for layer in layers:
+            if not len(layer.joints):
                 continue
-            d = dk[ra:rb]
-            k0 = key0[ra:rb] - start * d
-            p0 = pix0[ra:rb] - start
-            off = np.arange(F)
-            if F >= 8 * (rb - ra):      # long spans: np.repeat beats a gather
-                pix = np.repeat(p0, cn)
-                pix += off
-                key = np.repeat(d, cn)
-                key *= off
-                key += np.repeat(k0, cn)
-            else:
-                fr = np.repeat(np.arange(rb - ra), cn)
-                pix = np.take(p0, fr)
-                pix += off
-                key = np.take(d, fr)
-                key *= off
-                key += np.take(k0, fr)
-            np.minimum.at(best, pix, key)
+            q = panel.project(layer.joints)
+            d = panel.depth(layer.joints)
+            for j, name in enumerate(layer.names):
+                if name:
+                    pts.append(q[j])
+                    dep.append(d[j])
+                    texts.append(str(name))
+        if not pts:
+            continue
+        ink = [fnt.getbbox(t, anchor="lt", stroke_width=halo) for t in texts]
+        sizes = np.array([(b[2] - b[0], b[3] - b[1]) for b in ink], dtype=np.float64)
+        order = np.lexsort((np.arange(len(pts)), np.asarray(dep)))        # nearest first
+        bounds = (lo, max(0.0, panel.top - 2 * k), hi,
+                  min(float(sheet.size[1]), panel.top + panel.height + 2 * k))
+        where = place_labels(np.array(pts), sizes, radius, 1.5 * k, bounds, order=order.tolist())
+        for corner, (w, h), b, t in zip(where, sizes, ink, texts):
+            if corner is not None:
+                x0, y0 = corner
+                out.append(((x0, y0, x0 + w, y0 + h), (x0 - b[0], y0 - b[1]), t))
+    return out
 
 
-def raster_mesh(v: np.ndarray, f: np.ndarray, frame: np.ndarray, lims, scale: float,
-                face_rgb=None, ambient: float = 0.3) -> np.ndarray:
-    """A shaded picture of the mesh by the z-buffer (module docstring).
+def _picture(v: np.ndarray, f: np.ndarray, sheet: Sheet, layers, *, show_names: bool = False,
+             face_rgb: np.ndarray | None = None, ambient: float = 0.3, legend_marks=(),
+             cmap=None, known: dict | None = None):
+    """The whole picture as a Pillow RGBX image of ``sheet.size`` (module docstring).
 
     Parameters
     ----------
     v : (n, 3) float64
     f : (m, 3) int64
-    frame : (3, 3) float64
-        Rows ``right``, ``up``, ``forward`` (:func:`view_frames`).
-    lims : (xmin, xmax, ymin, ymax)
-        The picture's extent in view coordinates.
-    scale : float
-        Pixels per unit of length.
+    sheet : Sheet
+    layers : list of _Layer
+        The skeletons, in drawing order.
+    show_names : bool
     face_rgb : (m, 3) float, optional
-        Face colours in [0, 1] (default light grey), times the shading.
+        Face colours in [0, 1] (default the mesh grey).
     ambient : float
-
-    Returns
-    -------
-    (h, w, 4) float64
-        RGBA, transparent where no triangle is; row 0 is the top.
+    legend_marks : list of (str, _Style)
+        Colour and style of each of ``sheet.legend``'s handles.
+    cmap : callable, optional
+        The colour bar's colours (:func:`_colourmap`), if the sheet has a colour bar.
+    known : dict, optional
+        The mesh's cached properties (:func:`skelframe.tools.raster._outward_sides`).
     """
-    xmin, xmax, ymin, ymax = lims
-    w = max(1, int(np.ceil((xmax - xmin) * scale)))
-    h = max(1, int(np.ceil((ymax - ymin) * scale)))
-    v = np.asarray(v, dtype=np.float64)
-    f = np.asarray(f, dtype=np.int64)
-    X = np.clip((v @ frame[0] - xmin) * scale, 0, w)
-    Y = np.clip((ymax - v @ frame[1]) * scale, 0, h)
-    winner, bits = _zbuffer(X, Y, v @ frame[2], f, w, h)
-    rgb = np.broadcast_to(_MESH_RGB, (len(f), 3)) if face_rgb is None else np.asarray(face_rgb)
-    lut = np.zeros((1 << bits, 4))
-    lut[:len(f), :3] = np.clip(rgb * _shade(v, f, frame, ambient)[:, None], 0, 1)
-    lut[:len(f), 3] = 1.0
-    return lut[winner].reshape(h, w, 4)
+    from PIL import Image, ImageDraw
+
+    w, h = sheet.size
+    k = sheet.k
+    ss = _SUPERSAMPLE if w * h <= _SUPERSAMPLE_MAX_PIXELS else 1
+    # RGBX all along (Pillow's layout of RGB): the z-buffer's pixels map without conversion
+    im = Image.new("RGBX", (w, h), (255, 255, 255, 255))
+    # each view: its box (plus a margin for the dots, less than half the gap between
+    # views) drawn ss times larger, then reduced (box filter) into the picture
+    e = max(1.0, min(max(8.0 * k, _reach(layers, k) + 1), sheet.gap / 2 - 1))
+    boxes = []
+    for p in sheet.panels:
+        x0 = min(w - 1, max(0, int(np.floor(p.left - e))))
+        y0 = min(h - 1, max(0, int(np.floor(p.top - e))))
+        # a tiny picture's titles can push a panel past the bottom: keep a box of at least
+        # one pixel (what falls outside the picture is not drawn)
+        boxes.append((x0, y0, max(x0 + 1, min(w, int(np.ceil(p.left + p.width + e)))),
+                      max(y0 + 1, min(h, int(np.ceil(p.top + p.height + e))))))
+    scratch = np.empty(max((b[2] - b[0]) * (b[3] - b[1]) for b in boxes) * ss * ss, dtype=np.int64)
+    cross = raster._face_cross(v, f)
+    length = np.sqrt(np.einsum("ij,ij->i", cross, cross))[:, None]
+    normals = np.divide(cross, length, out=np.zeros_like(cross), where=length > 0)
+    outward = raster._outward_sides(v, f, cross, known)
+    del cross, length
+    for panel, box in zip(sheet.panels, boxes):
+        pixels, wh = raster.mesh_picture(v, f, normals, outward, panel, box, ss, scratch,
+                                         face_rgb=face_rgb, ambient=ambient)
+        _draw_view(im, panel, box, pixels, wh, layers, k, ss)
+        del pixels
+    del scratch
+    if sheet.legend:
+        items = sheet.legend_items()
+        y = sheet.legend_y
+        x0, x1 = int(np.floor(items[0][0] - 16 * k)), int(np.ceil(items[-1][0] + 16 * k))
+        y0, y1 = int(np.floor(y - 8 * k)), int(np.ceil(y + 8 * k))
+        tile = Image.new("RGBX", ((x1 - x0) * ss, (y1 - y0) * ss), (255, 255, 255, 255))
+        draw = ImageDraw.Draw(tile)
+        for (cx, _, _), (colour, style) in zip(items, legend_marks):
+            _draw_handle(draw, ((cx - x0) * ss, (y - y0) * ss), colour, style, k, ss)
+        im.paste(tile.reduce(ss) if ss > 1 else tile, (x0, y0))
+    draw = ImageDraw.Draw(im)
+    if sheet.title:
+        for i, line in enumerate(sheet.title.split("\n")):
+            draw.text((w / 2, sheet.title_y + i * sheet.title_line_h), line,
+                      font=sheet.title_font, fill=_TEXT, anchor="ma")
+    for panel, (lo, hi), text in zip(sheet.panels, sheet.slots, sheet.view_texts):
+        for i, line in enumerate(text.split("\n")):
+            tw = float(sheet.view_font.getlength(line))
+            cx = min(max(panel.left + panel.width / 2, lo + tw / 2), hi - tw / 2)
+            draw.text((cx, sheet.view_title_y + i * sheet.view_line_h), line,
+                      font=sheet.view_font, fill=_VIEW_TITLE, anchor="ma")
+    if show_names:
+        fnt = font(9 * k)
+        halo = max(1, round(1.5 * k))
+        for _, origin, text in _name_labels(sheet, layers):
+            draw.text(origin, text, font=fnt, fill=_TEXT, anchor="lt", stroke_width=halo,
+                      stroke_fill="white")
+    for _, lx, g in sheet.legend_items():
+        draw.text((lx, sheet.legend_y), g, font=sheet.legend_font, fill=_TEXT, anchor="lm")
+    if sheet.colourbar is not None and cmap is not None:
+        _draw_colourbar(im, draw, sheet.colourbar, cmap)
+    return im
 
 
-# ---------------------------------------------------------------------------------------
-# the preview (Pillow)
-# ---------------------------------------------------------------------------------------
-_EDGE = "#1a1a1a"
-_VIEW_TITLE = "#333333"
-_TEXT = "#111111"
-#: supersampling factor of the shapes, and the largest picture (pixels) that gets it
-_SUPERSAMPLE = 2
-_SUPERSAMPLE_MAX_PIXELS = 4_000_000
+def _draw_colourbar(im, draw, cb, cmap) -> None:
+    """The bar (``cmap`` from ``hi`` at the top to ``lo``), its ticks, figures and caption."""
+    from PIL import Image, ImageDraw
+
+    w, h = im.size
+    x0, x1 = int(round(cb.x)), int(round(cb.x + cb.bar_w))
+    y0, y1 = int(round(cb.top)), int(round(cb.bottom))
+    rows = max(1, y1 - y0)
+    t = 1.0 - (np.arange(rows) + 0.5) / rows
+    rgb = np.rint(255 * np.clip(cmap(t), 0, 1)).astype(np.uint8)
+    bar = np.ascontiguousarray(np.broadcast_to(rgb[:, None, :], (rows, max(1, x1 - x0), 3)))
+    im.paste(Image.fromarray(bar, "RGB"), (x0, y0))
+    draw.rectangle((x0 - 1, y0 - 1, x1, y0 + rows), outline=_VIEW_TITLE, width=1)
+    th = line_height(cb.tick_font)
+    for value, text in zip(cb.ticks, cb.labels):
+        y = float(cb.y_of(value))
+        draw.line(((x1, y), (x1 + cb.tick_len, y)), fill=_VIEW_TITLE, width=max(1, round(cb.k)))
+        ty = min(max(y, th / 2), h - th / 2)
+        draw.text((x1 + cb.tick_len + cb.pad, ty), text, font=cb.tick_font, fill=_TEXT, anchor="lm")
+    if cb.caption:
+        fnt = cb.caption_font
+        l, t_, r, b = fnt.getbbox(cb.caption, anchor="lt")
+        mask = Image.new("L", (max(1, int(np.ceil(r - l))), max(1, int(np.ceil(cb.caption_h)))), 0)
+        ImageDraw.Draw(mask).text((-l, 0), cb.caption, font=fnt, fill=255, anchor="lt")
+        mask = mask.transpose(Image.Transpose.ROTATE_90)          # reads upwards
+        cy = (cb.top + cb.bottom) / 2
+        top = int(round(min(max(cy - mask.size[1] / 2, 0), h - mask.size[1])))
+        left = int(round(min(cb.caption_x, w - mask.size[0])))
+        im.paste(Image.new("RGBX", mask.size, _TEXT), (left, top), mask)
+
+
+def _draw_view(im, panel, box, pixels, wh, layers, k: float, ss: int) -> None:
+    """Paste one view (mesh ``pixels`` of ``box`` at ``ss`` x, then the skeletons) into ``im``.
+
+    The mesh is reduced as it is; only the rectangle under the skeletons is copied, drawn
+    on and reduced again over it (box filter, aligned: the same pixels as drawing on it all).
+    """
+    from PIL import Image, ImageDraw
+
+    tile = Image.frombuffer("RGBX", wh, pixels, "raw", "RGBX", 0, 1)   # no copy, read-only
+    im.paste(tile.reduce(ss) if ss > 1 else tile, box[:2])
+    pts = [panel.project(L.joints) for L in layers if len(L.joints)]
+    if not pts:
+        return
+    p = (np.concatenate(pts) - box[:2]) * ss
+    r = int(np.ceil(_reach(layers, k) * ss)) + 2              # dot or bone end, with margin
+    lo = np.maximum((np.floor(p.min(axis=0)) - r) // ss * ss, 0).astype(int)
+    hi = np.minimum((np.ceil(p.max(axis=0)) + r) // ss * ss + ss, wh).astype(int)
+    lo = np.minimum(lo, np.asarray(wh) - 1)        # joints off the tile (a tiny picture)
+    hi = np.maximum(hi, lo + 1)
+    part = tile.crop((lo[0], lo[1], hi[0], hi[1]))
+    draw = ImageDraw.Draw(part)
+    fade_ref = _fade_range(layers, panel.frame)
+    offset = np.asarray(box[:2], dtype=np.float64) + lo / ss
+    for layer in layers:
+        _draw_layer(draw, layer, panel, offset, k, ss, fade_ref)
+    im.paste(part.reduce(ss) if ss > 1 else part, (box[0] + lo[0] // ss, box[1] + lo[1] // ss))
+
+
+def _save_image(im, path) -> Path:
+    """Write ``im`` as an RGB PNG at ``path``, atomically, with nothing in it but the pixels.
+
+    Pillow writes only IHDR, IDAT and IEND for an image whose ``info`` is empty and no
+    ``pnginfo``, ``dpi``, ``icc_profile`` or ``exif`` is passed: no time stamp, no text, so
+    the same pixels give the same bytes.
+    """
+    path = Path(path)
+    rgb = im.convert("RGB") if im.mode != "RGB" else im.copy()
+    rgb.info.clear()   # nothing inherited (an ICC profile, a transparency) reaches the file
+    with atomic_path(path, suffix=".png") as tmp:
+        rgb.save(tmp, format="PNG", compress_level=_PNG_LEVEL, optimize=False)
+    return path
 
 
 def _check_size(size) -> tuple[int, int]:
@@ -677,404 +889,34 @@ def _check_size(size) -> tuple[int, int]:
     return w, h
 
 
-@functools.lru_cache(maxsize=1)
-def _font_file() -> str | None:
-    """DejaVu Sans from matplotlib's data folder (found, not imported) or the system."""
-    import importlib.util
-
-    places = []
-    try:
-        spec = importlib.util.find_spec("matplotlib")
-    except (ImportError, ValueError):
-        spec = None
-    for d in (spec.submodule_search_locations or []) if spec is not None else []:
-        places.append(Path(d) / "mpl-data" / "fonts" / "ttf" / "DejaVuSans.ttf")
-    places += [Path("/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf"),
-               Path("/usr/share/fonts/TTF/DejaVuSans.ttf"),
-               Path("/usr/share/fonts/dejavu/DejaVuSans.ttf"),
-               Path("/Library/Fonts/DejaVuSans.ttf")]
-    for p in places:
-        if p.is_file():
-            return str(p)
-    return None
-
-
-@functools.lru_cache(maxsize=32)
-def _font(px: float):
-    """A font whose em is ``px`` pixels: DejaVu Sans, else Pillow's default font."""
-    from PIL import ImageFont
-
-    path = _font_file()
-    if path is not None:
-        try:
-            return ImageFont.truetype(path, px)
-        except OSError:
-            pass
-    try:
-        return ImageFont.load_default(size=px)
-    except TypeError:  # Pillow < 10.1: a fixed bitmap font
-        return ImageFont.load_default()
-
-
-def _text_width(font, text: str) -> float:
-    return float(max((font.getlength(line) for line in text.split("\n")), default=0.0))
-
-
-def _line_height(font) -> float:
-    try:
-        ascent, descent = font.getmetrics()
-        return float(ascent + descent)
-    except AttributeError:
-        return float(font.getbbox("Hg")[3])
-
-
-def _wrap(font, text: str, width: float) -> str:
-    """``text`` broken into lines no wider than ``width``: at spaces, else inside words."""
-    lines: list[str] = []
-    for para in text.split("\n"):
-        line = ""
-        for word in para.split(" "):
-            trial = f"{line} {word}" if line else word
-            if font.getlength(trial) <= width or not trial.strip():
-                line = trial
-                continue
-            if line:
-                lines.append(line)
-            line = ""
-            for ch in word:         # a word wider than the line: break it anywhere
-                if line and font.getlength(line + ch) > width:
-                    lines.append(line)
-                    line = ""
-                line += ch
-        lines.append(line)
-    return "\n".join(lines)
-
-
-class _Panel:
-    """One view on the sheet: view coordinates to pixels (full-size picture, floats)."""
-
-    def __init__(self, name, frame, left, top, xmin, ymax, width, height, scale):
-        self.name, self.frame = name, frame
-        self.left, self.top = left, top
-        self.xmin, self.ymax = xmin, ymax
-        self.width, self.height, self.scale = width, height, scale
-
-    def project(self, p: np.ndarray) -> np.ndarray:
-        """(k, 2) pixel positions of the (k, 3) points ``p``."""
-        x = self.left + (p @ self.frame[0] - self.xmin) * self.scale
-        y = self.top + (self.ymax - p @ self.frame[1]) * self.scale
-        return np.stack([x, y], axis=1)
-
-
-class _Sheet:
-    """Where everything goes on a preview of ``size`` pixels (all in full-size pixels).
-
-    From the top: the figure title (smaller, then wrapped, until it fits), the views'
-    titles, the views, the legend (smaller until it fits, left out if it never does).
-    Views share one scale (the matplotlib layout: 3 % padding, one common height) and fill
-    the space between; what is left across is shared equally between the views, each
-    sitting in the middle of its slot. A view's title is centred over it, on one line if
-    it fits in the slot, else on two (name, then camera), else on three (name, camera,
-    up), else in a smaller font: never clipped, never over its neighbour's.
-    """
-
-    def __init__(self, frames, points, size, title: str | None, legend: list[str]):
-        w, h = size
-        self.size = size
-        k = self.k = max(1.0, min(w / 1600.0, h / 900.0))
-        self.margin = margin = max(4.0, 0.01 * w)
-        self.gap = gap = max(12.0, 0.015 * w)
-        inner = w - 2 * margin
-        y = 10 * k
-        self.title = None
-        if title:
-            font = None
-            px = 18 * k
-            while px >= 10 * k:
-                if _text_width(_font(px), title) <= inner:
-                    font = _font(px)
-                    break
-                px *= 0.92
-            if font is None:
-                font = _font(max(9.0, 12 * k))
-                title = _wrap(font, title, inner)
-            self.title, self.title_font, self.title_y = title, font, y
-            self.title_line_h = _line_height(font)
-            y += self.title_line_h * (title.count("\n") + 1) + 12 * k
-        top = y
-        self.legend, bottom = [], h - 8 * k
-        if legend:
-            px = 12.5 * k
-            while px >= 7 and self._legend_width(_font(px), legend) > inner:
-                px *= 0.92
-            if px >= 7:
-                self.legend, self.legend_font = legend, _font(px)
-                lh = max(_line_height(self.legend_font), 12 * k)
-                self.legend_y = h - 10 * k - lh / 2
-                bottom = h - 20 * k - lh
-        boxes = []
-        for _, frame in frames:
-            xy = points @ frame[:2].T
-            boxes.append((xy.min(axis=0), xy.max(axis=0)))
-        span = max(float(max(hi - lo)) for lo, hi in boxes) or 1.0
-        pad = 0.03 * span
-        height = max(float(hi[1] - lo[1]) for lo, hi in boxes) + 2 * pad
-        widths = [float(hi[0] - lo[0]) + 2 * pad for lo, hi in boxes]
-        n = len(frames)
-        full = 14 * k
-        forms = [[f"{name}  ({_describe(fr)})" for name, fr in frames],
-                 [f"{name}\n({_describe(fr)})" for name, fr in frames],
-                 [f"{name}\n" + _describe(fr).replace(", up ", "\nup ") for name, fr in frames]]
-        tries = [(forms[0], full), (forms[1], full), (forms[2], full)]
-        px = full * 0.9
-        while px >= 8:
-            tries.append((forms[2], px))
-            px *= 0.9
-        tries.append((None, 8.0))                       # last resort: wrapped to the slot
-        for texts, px in tries:
-            font = _font(px)
-            lines = 3 if texts is None else texts[0].count("\n") + 1
-            line_h = _line_height(font)
-            head = lines * line_h + 6 * k
-            avail_h = max(bottom - top - head, 10.0)
-            scale = min(max(inner - (n - 1) * gap, 10.0) / sum(widths), avail_h / height)
-            slot_extra = (inner - scale * sum(widths)) / n
-            slots = [scale * wd + slot_extra for wd in widths]
-            if texts is None:
-                texts = [_wrap(font, t, max(s - 4 * k, 1.0)) for t, s in zip(forms[2], slots)]
-                lines = max(t.count("\n") + 1 for t in texts)
-                head = lines * line_h + 6 * k
-                avail_h = max(bottom - top - head, 10.0)
-                scale = min(scale, avail_h / height)
-                slot_extra = (inner - scale * sum(widths)) / n
-                slots = [scale * wd + slot_extra for wd in widths]
-                break
-            if all(_text_width(font, t) <= s - 4 * k for t, s in zip(texts, slots)):
-                break
-        self.view_font, self.view_texts, self.view_line_h = font, texts, line_h
-        # the block (titles + views) is centred vertically in the space left
-        block_top = top + max(0.0, (avail_h - scale * height) / 2)
-        panel_top = block_top + head
-        self.view_title_y = block_top
-        self.panels, self.slots = [], []
-        x = margin
-        for (name, frame), (lo, hi), wd, slot in zip(frames, boxes, widths, slots):
-            cy = (lo[1] + hi[1]) / 2
-            left = x + (slot - scale * wd) / 2
-            self.panels.append(_Panel(name, frame, left, panel_top, lo[0] - pad, cy + height / 2,
-                                      scale * wd, scale * height, scale))
-            self.slots.append((x, x + slot))
-            x += slot
-
-    def _legend_width(self, font, legend) -> float:
-        k = self.k
-        return sum(28 * k + _text_width(font, g) for g in legend) + 18 * k * (len(legend) - 1)
-
-    def legend_items(self):
-        """(handle centre x, label x, label text) of each legend entry."""
-        if not self.legend:
-            return []
-        k = self.k
-        x = (self.size[0] - self._legend_width(self.legend_font, self.legend)) / 2
-        out = []
-        for g in self.legend:
-            out.append((x + 11 * k, x + 28 * k, g))
-            x += 28 * k + _text_width(self.legend_font, g) + 18 * k
-        return out
-
-
-def _draw_bones(draw, p: np.ndarray, bones: np.ndarray, colours, k: float, ss: int,
-                dots: np.ndarray | None = None):
-    """Bones (a dark outline, then the colour of the child joint), then the outlined dots.
-
-    ``p`` are the joints' pixel positions, ``dots`` the dots' if not at the joints (legend).
-    """
-    wo = max(1, round(5.0 * k * ss))
-    wi = max(1, round(2.8 * k * ss))
-    r = 3.7 * k * ss
-    ew = max(1, round(1.1 * k * ss))
-    segs = [((float(p[a, 0]), float(p[a, 1])), (float(p[b, 0]), float(p[b, 1])), colours[b])
-            for a, b in bones]
-    for a, b, _ in segs:
-        draw.line((a, b), fill=_EDGE, width=wo)
-    for a, b, c in segs:
-        draw.line((a, b), fill=c, width=wi)
-    for (x, y), c in zip(p if dots is None else dots, colours):
-        draw.ellipse((x - r, y - r, x + r, y + r), fill=c, outline=_EDGE, width=ew)
-
-
-def _mesh_picture(v, f, normals, outward, panel: _Panel, box, ss: int, scratch: np.ndarray):
-    """The z-buffered mesh in ``box`` (full-size pixels) at ``ss`` times the size.
-
-    ``outward``: :func:`_outward_sides` (faces turned away from the camera are skipped).
-    Returns ``(h * w,)`` RGBX pixels as little-endian uint32 (white where no face), in the
-    memory of ``scratch`` (int64, at least ``h * w``), and ``(w, h)``.
-    """
-    x0, y0, x1, y1 = box
-    w, h = ss * (x1 - x0), ss * (y1 - y0)
-    q = panel.project(v)
-    X = np.clip((q[:, 0] - x0) * ss, 0, w)
-    Y = np.clip((q[:, 1] - y0) * ss, 0, h)
-    if outward is None:
-        drawn = np.arange(len(f))
-    else:
-        # Y grows downwards: a face turned to the camera has a negative signed area
-        a, b, c = f[:, 0], f[:, 1], f[:, 2]
-        area = (X[b] - X[a]) * (Y[c] - Y[a]) - (X[c] - X[a]) * (Y[b] - Y[a])
-        drawn = np.flatnonzero(area * outward <= 0)
-    winner, bits = _zbuffer(X, Y, v @ panel.frame[2], f[drawn], w, h, out=scratch)
-    shade = _shade(v, f, panel.frame, normals=normals[drawn])
-    rgb = np.rint(255 * np.clip(shade[:, None] * _MESH_RGB, 0, 1)).astype(np.uint32)
-    lut = np.full(1 << bits, 0xFFFFFFFF, dtype="<u4")   # white where no face
-    lut[:len(drawn)] = rgb[:, 0] | (rgb[:, 1] << 8) | (rgb[:, 2] << 16) | (0xFF << 24)
-    # colours over the winners, chunk by chunk, into the first half of the same memory:
-    # chunk [a, a + step) writes bytes [4a, 4a + 4 step), below the 8a not yet read
-    n, step = h * w, 1 << 16
-    pixels = scratch.view("<u4")[:n]
-    for a in range(0, n, step):
-        pixels[a:a + step] = np.take(lut, winner[a:a + step])
-    return pixels, (w, h)
-
-
-def _draw_view(im, panel: _Panel, box, pixels, wh, joints, bones, colours, k: float, ss: int):
-    """Paste one view (mesh ``pixels`` of ``box`` at ``ss`` x, then the skeleton) into ``im``.
-
-    The mesh is reduced as it is; only the rectangle under the skeleton is copied, drawn on
-    and reduced again over it (box filter, aligned: the same pixels as drawing on it all).
-    """
-    from PIL import Image, ImageDraw
-
-    tile = Image.frombuffer("RGBX", wh, pixels, "raw", "RGBX", 0, 1)   # no copy, read-only
-    im.paste(tile.reduce(ss) if ss > 1 else tile, box[:2])
-    if not len(joints):
-        return
-    p = (panel.project(joints) - box[:2]) * ss
-    r = int(np.ceil(5 * k * ss)) + 2                              # dot or bone end, with margin
-    lo = np.maximum((np.floor(p.min(axis=0)) - r) // ss * ss, 0).astype(int)
-    hi = np.minimum((np.ceil(p.max(axis=0)) + r) // ss * ss + ss, wh).astype(int)
-    lo = np.minimum(lo, np.asarray(wh) - 1)        # joints off the tile (a tiny picture)
-    hi = np.maximum(hi, lo + 1)
-    part = tile.crop((lo[0], lo[1], hi[0], hi[1]))
-    _draw_bones(ImageDraw.Draw(part), p - lo, bones, colours, k, ss)
-    im.paste(part.reduce(ss) if ss > 1 else part, (box[0] + lo[0] // ss, box[1] + lo[1] // ss))
-
-
-def _preview_image(mesh: Mesh, skeleton: Skeleton, frames, size, show_names: bool,
-                   title: str | None):
-    """The preview as a Pillow RGBX image of ``size`` (module docstring)."""
-    from PIL import Image, ImageDraw
-
-    w, h = size
+def _arrays(mesh: Mesh, *skeletons) -> tuple[np.ndarray, np.ndarray]:
+    """The mesh's vertices and faces as float64 / int64; every coordinate must be finite."""
     v = np.asarray(mesh.vertices, dtype=np.float64)
-    f = np.asarray(mesh.faces, dtype=np.int64)
-    joints = np.asarray(skeleton.joints, dtype=np.float64)
-    groups = joint_groups(skeleton)
-    colours = [GROUP_COLOURS[g] for g in groups]
-    sheet = _Sheet(frames, np.concatenate([v, joints]), size, title,
-                   [g for g in GROUP_COLOURS if g in groups])
-    k = sheet.k
-    ss = _SUPERSAMPLE if w * h <= _SUPERSAMPLE_MAX_PIXELS else 1
-    # RGBX all along (Pillow's layout of RGB): the z-buffer's pixels map without conversion
-    im = Image.new("RGBX", (w, h), (255, 255, 255, 255))
-    # each view: its box (plus a margin for the dots, less than half the gap between
-    # views) drawn ss times larger, then reduced (box filter) into the picture
-    e = max(1.0, min(8.0 * k, sheet.gap / 2 - 1))
-    boxes = []
-    for p in sheet.panels:
-        x0 = min(w - 1, max(0, int(np.floor(p.left - e))))
-        y0 = min(h - 1, max(0, int(np.floor(p.top - e))))
-        # a tiny picture's titles can push a panel past the bottom: keep a box of at least
-        # one pixel (what falls outside the picture is not drawn)
-        boxes.append((x0, y0, max(x0 + 1, min(w, int(np.ceil(p.left + p.width + e)))),
-                      max(y0 + 1, min(h, int(np.ceil(p.top + p.height + e))))))
-    scratch = np.empty(max((b[2] - b[0]) * (b[3] - b[1]) for b in boxes) * ss * ss, dtype=np.int64)
-    cross = _face_cross(v, f)
-    length = np.sqrt(np.einsum("ij,ij->i", cross, cross))[:, None]
-    normals = np.divide(cross, length, out=np.zeros_like(cross), where=length > 0)
-    outward = _outward_sides(v, f, cross, getattr(mesh, "__dict__", None))
-    del cross, length
-    for panel, box in zip(sheet.panels, boxes):
-        pixels, wh = _mesh_picture(v, f, normals, outward, panel, box, ss, scratch)
-        _draw_view(im, panel, box, pixels, wh, joints, skeleton.bones, colours, k, ss)
-    del scratch, pixels
-    if sheet.legend:
-        items = sheet.legend_items()
-        y = sheet.legend_y
-        x0, x1 = int(np.floor(items[0][0] - 16 * k)), int(np.ceil(items[-1][0] + 16 * k))
-        y0, y1 = int(np.floor(y - 8 * k)), int(np.ceil(y + 8 * k))
-        tile = Image.new("RGBX", ((x1 - x0) * ss, (y1 - y0) * ss), (255, 255, 255, 255))
-        draw = ImageDraw.Draw(tile)
-        for cx, _, g in items:
-            p = (np.array([[cx - 11 * k, y], [cx + 11 * k, y]]) - (x0, y0)) * ss
-            _draw_bones(draw, p, np.array([[0, 1]]), [GROUP_COLOURS[g]] * 2, k, ss,
-                        dots=p.mean(axis=0, keepdims=True))
-        im.paste(tile.reduce(ss) if ss > 1 else tile, (x0, y0))
-    draw = ImageDraw.Draw(im)
-    if sheet.title:
-        for i, line in enumerate(sheet.title.split("\n")):
-            draw.text((w / 2, sheet.title_y + i * sheet.title_line_h), line,
-                      font=sheet.title_font, fill=_TEXT, anchor="ma")
-    for panel, (lo, hi), text in zip(sheet.panels, sheet.slots, sheet.view_texts):
-        for i, line in enumerate(text.split("\n")):
-            tw = _text_width(sheet.view_font, line)
-            cx = min(max(panel.left + panel.width / 2, lo + tw / 2), hi - tw / 2)
-            draw.text((cx, sheet.view_title_y + i * sheet.view_line_h), line,
-                      font=sheet.view_font, fill=_VIEW_TITLE, anchor="ma")
-    if show_names:
-        font = _font(9 * k)
-        halo = max(1, round(1.5 * k))
-        for panel in sheet.panels:
-            for (x, y), name in zip(panel.project(joints), skeleton.names):
-                draw.text((x + 5.5 * k, y - 4 * k), name, font=font, fill=_TEXT, anchor="ls",
-                          stroke_width=halo, stroke_fill="white")
-    for _, lx, g in sheet.legend_items():
-        draw.text((lx, sheet.legend_y), g, font=sheet.legend_font, fill=_TEXT, anchor="lm")
-    return im
+    if not np.isfinite(v).all() or not all(np.isfinite(sk.joints).all() for sk in skeletons):
+        raise ValueError("the mesh's vertices and the skeleton's joints must be finite")
+    return v, np.asarray(mesh.faces, dtype=np.int64)
 
 
-def _png(im) -> bytes:
-    """``im`` (Pillow RGB or RGBX) as PNG bytes (RGB): rows "Up"-filtered with numpy, zlib level 1.
-
-    About twice as fast as Pillow's encoder (which tries every filter on every row) for the
-    same size.
-    """
-    import zlib
-
-    w, h = im.size
-    a = np.frombuffer(im.tobytes("raw", "RGB"), dtype=np.uint8).reshape(h, 3 * w)
-    rows = np.empty((h, 3 * w + 1), dtype=np.uint8)
-    rows[:, 0] = 2                                  # filter type "Up"
-    rows[0, 1:] = a[0]
-    np.subtract(a[1:], a[:-1], out=rows[1:, 1:])    # wraps modulo 256, as PNG wants
-
-    def chunk(tag: bytes, data: bytes) -> bytes:
-        return (len(data).to_bytes(4, "big") + tag + data
-                + (zlib.crc32(data, zlib.crc32(tag)) & 0xFFFFFFFF).to_bytes(4, "big"))
-
-    ihdr = w.to_bytes(4, "big") + h.to_bytes(4, "big") + bytes([8, 2, 0, 0, 0])
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr)
-            + chunk(b"IDAT", zlib.compress(rows, 1)) + chunk(b"IEND", b""))
+def _layer(sk: Skeleton, colours, style: _Style, names: bool) -> _Layer:
+    joints = np.asarray(sk.joints, dtype=np.float64).reshape(-1, 3)
+    rgb = np.array([_rgb255(c) for c in colours], dtype=np.float64).reshape(-1, 3)
+    return _Layer(joints, np.asarray(sk.bones, dtype=np.int64).reshape(-1, 2), rgb, style,
+                  tuple(sk.names) if names else ())
 
 
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-def _save_image(im, path) -> Path:
-    path = Path(path)
-    with atomic_path(path, suffix=".png") as tmp:
-        tmp.write_bytes(_png(im))
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp made it 0600; a picture is for sharing
-    return path
-
+# ---------------------------------------------------------------------------------------
+# the three pictures
+# ---------------------------------------------------------------------------------------
+_PREVIEW = _Style()
+_TRUTH = _Style(outline=6.0, width=3.6, radius=4.6, edge=1.1)
+_PRED = _Style(outline=4.4, width=2.4, radius=3.4, edge=1.0)
+_FIELD_SKELETON = _Style(outline=4.0, width=2.2, radius=3.0, edge=1.0)
 
 
 def render_skeleton(mesh: Mesh, skeleton: Skeleton, path, views=("front", "side"),
                     show_names: bool = False, size=(1600, 900), up=None, head=None,
                     max_faces: int = 30000, title: str | None = None) -> Path:
-    """Draw a skeleton over its mesh, from several sides, into a PNG (Pillow, no matplotlib).
+    """Draw a skeleton over its mesh, from several sides, into a PNG.
 
     Parameters
     ----------
@@ -1082,13 +924,14 @@ def render_skeleton(mesh: Mesh, skeleton: Skeleton, path, views=("front", "side"
         ``vertices (n, 3)``, ``faces (m, 3)``; every face is drawn by the z-buffer.
     skeleton : Skeleton
         ``joints (j, 3)`` in the mesh's coordinates; bones as outlined lines, joints as
-        outlined dots coloured by :func:`joint_groups`.
+        outlined dots coloured by :func:`joint_groups`, back to front.
     path : str or Path
         The PNG to write (atomically).
     views : sequence of str
         Among ``front``, ``side``, ``top`` (:func:`view_frames`), drawn left to right.
     show_names : bool
-        Write each joint's name next to it.
+        Write each joint's name next to it (names that would overlap others are moved, or
+        left out when there is no room).
     size : (int, int)
         Width and height in pixels, 100 to 8000.
     up : str or (3,) float, optional
@@ -1096,8 +939,7 @@ def render_skeleton(mesh: Mesh, skeleton: Skeleton, path, views=("front", "side"
     head : (3,) float, optional
         A point on the head, if the skeleton names none.
     max_faces : int
-        Accepted for compatibility with the other pictures; the z-buffer draws every face
-        whatever their number.
+        Accepted for compatibility; the z-buffer draws every face whatever their number.
     title : str, optional
 
     Returns
@@ -1112,111 +954,16 @@ def render_skeleton(mesh: Mesh, skeleton: Skeleton, path, views=("front", "side"
         then.
     """
     size = _check_size(size)
-    if not (np.isfinite(mesh.vertices).all() and np.isfinite(skeleton.joints).all()):
-        raise ValueError("the mesh's vertices and the skeleton's joints must be finite")
+    v, f = _arrays(mesh, skeleton)
     frames = view_frames(mesh, views, skeletons=(skeleton,), up=up, head=head)
-    im = _preview_image(mesh, skeleton, frames, size, show_names, title)
+    groups = joint_groups(skeleton)
+    layer = _layer(skeleton, [GROUP_COLOURS[g] for g in groups], _PREVIEW, show_names)
+    legend = [g for g in GROUP_COLOURS if g in groups]
+    sheet = Sheet(frames, np.concatenate([v, layer.joints]), size, title, legend)
+    im = _picture(v, f, sheet, [layer], show_names=show_names,
+                  legend_marks=[(GROUP_COLOURS[g], _PREVIEW) for g in legend],
+                  known=getattr(mesh, "__dict__", None))
     return _save_image(im, path)
-
-
-# ---------------------------------------------------------------------------------------
-# matplotlib pictures (compare, field)
-# ---------------------------------------------------------------------------------------
-def _figure(size):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    w, h = _check_size(size)
-    fig = Figure(figsize=(w / _DPI, h / _DPI), dpi=_DPI, facecolor="white")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _layout(fig, frames, points, title: str | None, bottom: float = 0.07, right: float = 0.99):
-    """One axes per view, all at the same scale: widths in proportion to the views' widths.
-
-    Returns a list of ``(axes, (xmin, xmax, ymin, ymax))``.
-    """
-    top = 0.90 if title else 0.95
-    boxes = []
-    for _, frame in frames:
-        xy = points @ frame[:2].T
-        lo, hi = xy.min(axis=0), xy.max(axis=0)
-        boxes.append((lo, hi))
-    span = max(float(max(hi - lo)) for lo, hi in boxes) or 1.0
-    pad = 0.03 * span
-    height = max(float(hi[1] - lo[1]) for lo, hi in boxes) + 2 * pad
-    widths = [float(hi[0] - lo[0]) + 2 * pad for lo, hi in boxes]
-    gs = fig.add_gridspec(1, len(frames), width_ratios=widths, left=0.01, right=right,
-                          bottom=bottom, top=top, wspace=0.03)
-    if title:
-        fig.suptitle(title, fontsize=13)
-    out = []
-    for k, (lo, hi) in enumerate(boxes):
-        cy = (lo[1] + hi[1]) / 2
-        lims = (lo[0] - pad, hi[0] + pad, cy - height / 2, cy + height / 2)
-        out.append((fig.add_subplot(gs[0, k]), lims))
-    return out
-
-
-def _draw_mesh(ax, v, f, frame, face_rgb=None, ambient=0.3):
-    """Painter's algorithm: faces sorted far to near, one PolyCollection."""
-    from matplotlib.collections import PolyCollection
-
-    right, up, fwd = frame
-    xy = np.stack([v @ right, v @ up], axis=1)
-    depth = (v @ fwd)[f].mean(axis=1)
-    order = np.argsort(-depth, kind="stable")
-    shade = _shade(v, f, frame, ambient)
-    rgb = np.broadcast_to(_MESH_RGB, (len(f), 3)) if face_rgb is None else face_rgb
-    colours = np.clip(rgb * shade[:, None], 0, 1)[order]
-    pc = PolyCollection(xy[f[order]], facecolors=colours, edgecolors=colours,
-                        linewidths=0.25, antialiased=False, zorder=1)
-    ax.add_collection(pc)
-    return xy
-
-
-def _draw_skeleton(ax, sk: Skeleton, frame, colours=None, show_names=False, size=28.0,
-                   zorder=3, edge="#1a1a1a"):
-    """Bones as outlined lines, joints as dots; ``colours`` per joint (default by group)."""
-    from matplotlib import patheffects
-    from matplotlib.collections import LineCollection
-
-    right, up, _ = frame
-    p = np.stack([sk.joints @ right, sk.joints @ up], axis=1)
-    if colours is None:
-        colours = [GROUP_COLOURS[g] for g in joint_groups(sk)]
-    bones = sk.bones
-    if len(bones):
-        segs = p[bones]
-        ax.add_collection(LineCollection(segs, colors=edge, linewidths=3.6, zorder=zorder,
-                                         capstyle="round"))
-        ax.add_collection(LineCollection(segs, colors=[colours[c] for c in bones[:, 1]],
-                                         linewidths=2.0, zorder=zorder + 0.1, capstyle="round"))
-    ax.scatter(p[:, 0], p[:, 1], s=size, c=colours, edgecolors=edge, linewidths=0.8,
-               zorder=zorder + 0.2)
-    if show_names:
-        stroke = [patheffects.withStroke(linewidth=2.2, foreground="white")]
-        for (x, y), name in zip(p, sk.names):
-            ax.annotate(name, (x, y), xytext=(4, 3), textcoords="offset points", fontsize=6.5,
-                        color="#111111", zorder=zorder + 0.3, path_effects=stroke)
-    return p
-
-
-def _frame_axes(ax, lims, name: str, frame):
-    ax.set_xlim(lims[0], lims[1])
-    ax.set_ylim(lims[2], lims[3])
-    ax.set_aspect("equal", adjustable="box")
-    ax.set_axis_off()
-    ax.set_title(f"{name}  ({_describe(frame)})", fontsize=10, color="#333333")
-
-
-def _save(fig, path) -> Path:
-    path = Path(path)
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, format="png", dpi=_DPI, facecolor=fig.get_facecolor())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp made it 0600; a picture is for sharing
-    return path
 
 
 def render_skeletons_compare(mesh: Mesh, pred: Skeleton, truth: Skeleton, path,
@@ -1230,37 +977,37 @@ def render_skeletons_compare(mesh: Mesh, pred: Skeleton, truth: Skeleton, path,
     ----------
     mesh : Mesh
     pred, truth : Skeleton
-        ``joints (j, 3)`` each; ``truth`` is drawn first (under ``pred``) and decides the
-        up and facing directions when its names allow.
+        ``joints (j, 3)`` each; ``truth`` is drawn first (under ``pred``, with thicker
+        strokes) and decides the up and facing directions when its names allow. Each is
+        drawn back to front, its far side faded.
     path : str or Path
     views, size, show_names, up, head, max_faces, title
         As in :func:`render_skeleton`.
     labels : (str, str)
         Legend entries of ``pred`` and ``truth``.
     colours : (str, str)
-        Colours of ``pred`` and ``truth``.
+        Colours (``#rrggbb``) of ``pred`` and ``truth``.
 
     Returns
     -------
     Path
-    """
-    from matplotlib.lines import Line2D
 
-    fig = _figure(size)
-    v, f = decimate(mesh, max_faces)
+    Raises
+    ------
+    ValueError
+        As :func:`render_skeleton`.
+    """
+    size = _check_size(size)
+    v, f = _arrays(mesh, pred, truth)
     frames = view_frames(mesh, views, skeletons=(truth, pred), up=up, head=head)
-    axes = _layout(fig, frames, np.concatenate([v, truth.joints, pred.joints]), title)
-    for (ax, lims), (name, frame) in zip(axes, frames):
-        _draw_mesh(ax, v, f, frame)
-        _draw_skeleton(ax, truth, frame, colours=[colours[1]] * truth.n_joints,
-                       show_names=show_names, size=34.0, zorder=3)
-        _draw_skeleton(ax, pred, frame, colours=[colours[0]] * pred.n_joints,
-                       show_names=show_names, size=22.0, zorder=4)
-        _frame_axes(ax, lims, name, frame)
-    handles = [Line2D([], [], marker="o", color=c, markeredgecolor="#1a1a1a", label=lab)
-               for lab, c in zip(labels, colours)]
-    fig.legend(handles=handles, loc="lower center", ncol=2, frameon=False, fontsize=10)
-    return _save(fig, path)
+    layers = [_layer(truth, [colours[1]] * truth.n_joints, _TRUTH, show_names),
+              _layer(pred, [colours[0]] * pred.n_joints, _PRED, show_names)]
+    sheet = Sheet(frames, np.concatenate([v] + [L.joints for L in layers]), size, title,
+                  [str(s) for s in labels])
+    im = _picture(v, f, sheet, layers, show_names=show_names,
+                  legend_marks=[(colours[0], _PRED), (colours[1], _TRUTH)],
+                  known=getattr(mesh, "__dict__", None))
+    return _save_image(im, path)
 
 
 def render_field(mesh: Mesh, values, path, views=("front", "side"), size=(1600, 900),
@@ -1273,17 +1020,20 @@ def render_field(mesh: Mesh, values, path, views=("front", "side"), size=(1600, 
     ----------
     mesh : Mesh
     values : (n,) float
-        One value per vertex of ``mesh``; each face takes the mean of its three vertices
-        (after decimation, each new vertex takes the value of the nearest original one).
+        One value per vertex of ``mesh``; each face takes the mean of its three vertices.
+        Values that are not finite count as the smallest finite one.
     path : str or Path
     views, size, up, head, max_faces, title
         As in :func:`render_skeleton`.
     cmap : str
-        A matplotlib colormap name.
+        A colour map of :data:`COLOURMAPS` (``viridis``, ``plasma``, ``inferno``,
+        ``magma``, ``cividis``, ``turbo``, ``coolwarm``, ``gray``, or one of those with
+        ``_r``); other matplotlib names work when matplotlib is installed.
     skeleton : Skeleton, optional
-        Drawn on top, in dark grey.
+        Drawn on top, in dark grey, back to front.
     label : str, optional
-        Colour-bar caption.
+        Colour-bar caption (written upwards beside the bar; shortened with an ellipsis
+        if longer than the bar).
 
     Returns
     -------
@@ -1292,41 +1042,29 @@ def render_field(mesh: Mesh, values, path, views=("front", "side"), size=(1600, 
     Raises
     ------
     ValueError
-        ``values`` is not ``(n,)`` or has no finite value.
+        ``values`` is not ``(n,)`` or has no finite value; an unknown ``cmap``; as
+        :func:`render_skeleton`.
     """
-    import matplotlib
-    from matplotlib.cm import ScalarMappable
-    from matplotlib.colors import Normalize
-
+    size = _check_size(size)
     x = np.asarray(values, dtype=float).reshape(-1)
     if x.shape != (mesh.n_vertices,):
         raise ValueError(f"values must have shape ({mesh.n_vertices},), got {np.shape(values)}")
     finite = np.isfinite(x)
     if not finite.any():
         raise ValueError("values has no finite entry")
-    fig = _figure(size)
-    v, f = decimate(mesh, max_faces)
-    if v is not mesh.vertices:  # decimated: nearest original vertex
-        from scipy.spatial import cKDTree
-
-        x = x[cKDTree(mesh.vertices).query(v)[1]]
-        finite = np.isfinite(x)
+    colour_of = _colourmap(cmap)
+    v, f = _arrays(mesh, *([skeleton] if skeleton is not None else []))
     lo, hi = float(np.min(x[finite])), float(np.max(x[finite]))
-    norm = Normalize(lo, hi if hi > lo else lo + 1.0)
-    cm = matplotlib.colormaps[cmap]
-    fx = np.where(finite, x, lo)[f].mean(axis=1)
-    rgb = cm(norm(fx))[:, :3]
+    hi = hi if hi > lo else lo + 1.0
+    fx = np.where(finite, x, lo)[f].mean(axis=1) if len(f) else np.zeros(0)
+    face_rgb = colour_of(np.clip((fx - lo) / (hi - lo), 0.0, 1.0))
     frames = view_frames(mesh, views, skeletons=(skeleton,) if skeleton is not None else (),
                          up=up, head=head)
-    pts = v if skeleton is None else np.concatenate([v, skeleton.joints])
-    axes = _layout(fig, frames, pts, title, bottom=0.05, right=0.92)
-    for (ax, lims), (name, frame) in zip(axes, frames):
-        _draw_mesh(ax, v, f, frame, face_rgb=rgb, ambient=0.6)
-        if skeleton is not None:
-            _draw_skeleton(ax, skeleton, frame, colours=["#303030"] * skeleton.n_joints, size=18.0)
-        _frame_axes(ax, lims, name, frame)
-    cax = fig.add_axes([0.935, 0.15, 0.015, 0.65])
-    cb = fig.colorbar(ScalarMappable(norm=norm, cmap=cm), cax=cax)
-    if label:
-        cb.set_label(label)
-    return _save(fig, path)
+    layers = []
+    if skeleton is not None:
+        layers.append(_layer(skeleton, ["#303030"] * skeleton.n_joints, _FIELD_SKELETON, False))
+    sheet = Sheet(frames, np.concatenate([v] + [L.joints for L in layers]), size, title, [],
+                  colourbar=(lo, hi, label))
+    im = _picture(v, f, sheet, layers, face_rgb=face_rgb, ambient=0.6, cmap=colour_of,
+                  known=getattr(mesh, "__dict__", None))
+    return _save_image(im, path)
