@@ -1,7 +1,8 @@
 """The toolkit for stage authors, above all anatomy templates: the embedded contour tree
 (``body_graph``), centre lines, girdles and joint placement (``anatomy``), trunk and limb
-chains (``limbs``), head and neck, and parameter checks. Its API is versioned with
-:data:`TOOLKIT_VERSION` (docs/plugins.md says what a change of it means).
+chains (``limbs``), head and neck, and parameter checks. Its public API is the names in
+each module's ``__all__``, listed in docs/templates.md, and is versioned with
+:data:`TOOLKIT_VERSION`: a change of its major number means a signature changed.
 """
 
 

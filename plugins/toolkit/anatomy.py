@@ -16,14 +16,32 @@ import numpy as np
 from skelframe_plugins.toolkit.body_graph import BodyGraph, arc_end_level
 from skelframe_plugins.lib.contours import arc_centres, contour_segments
 
-__all__ = ["Line", "sample_path", "Girdle", "find_girdles", "detection_evidence", "BodyFrame",
-           "body_frame", "toward_surface", "bend_fraction", "SkeletonBuilder"]
+__all__ = ["Line", "sample_path", "limb_line", "Girdle", "find_girdles", "detection_evidence",
+           "BodyFrame", "body_frame", "toward_surface", "bend_fraction", "narrowest_fraction",
+           "SkeletonBuilder"]
 
 
 @dataclass
 class Line:
-    """A centre line: ``points (q, 3)``, cumulative ``length (q,)``, and for each sample the
-    arc ``(a, b)`` and level it was cut at (``None`` for a node position)."""
+    """A centre line: contour centres along a path of arcs, each sample knowing its arc and level.
+
+    Made by :func:`sample_path` (or :func:`limb_line`); the parameters are also its attributes.
+
+    Parameters
+    ----------
+    points : (q, 3) float64
+        The samples, in order along the line.
+    length : (q,) float64
+        Cumulative length along ``points``, from 0 at the first sample.
+    arcs : list of (int, int), length q
+        The arc ``(a, b)`` of the body graph each sample lies on (``a`` nearer the start).
+    levels : list of float, length q
+        The field value each sample was cut at (for a node position or a virtual node: the
+        arc's level at that node).
+    widths : (q,) float64 or None, optional
+        The length of each sample's contour (the limb's girth there), NaN at node positions
+        and virtual nodes; None when unknown.
+    """
 
     points: np.ndarray
     length: np.ndarray
@@ -33,16 +51,40 @@ class Line:
 
     @property
     def total(self) -> float:
+        """The line's length, ``length[-1]`` as a float (0.0 for a line without samples)."""
         return float(self.length[-1]) if len(self.length) else 0.0
 
     def index_at(self, frac: float) -> int:
-        """Sample nearest to the fraction ``frac`` of the length."""
+        """The index of the sample nearest to the fraction ``frac`` of the length.
+
+        Parameters
+        ----------
+        frac : float
+            Fraction of :attr:`total` from the start (0: the first sample, 1: the last).
+
+        Returns
+        -------
+        int
+            The index ``i`` whose ``length[i]`` is nearest to ``frac * total`` (the first one
+            on a tie); 0 for a line of zero length.
+        """
         if self.total <= 0:
             return 0
         return int(np.argmin(np.abs(self.length - frac * self.total)))
 
     def at(self, frac: float) -> np.ndarray:
-        """Point at the fraction ``frac`` of the length (linear interpolation)."""
+        """The point at the fraction ``frac`` of the length, interpolated linearly.
+
+        Parameters
+        ----------
+        frac : float
+            Fraction of :attr:`total` from the start, clipped to [0, 1].
+
+        Returns
+        -------
+        (3,) float64
+            A new array (the first sample for a line of zero length).
+        """
         if self.total <= 0:
             return self.points[0].copy()
         s = np.clip(frac, 0, 1) * self.total
@@ -53,7 +95,31 @@ def sample_path(body: BodyGraph, path: list, per_arc: int = 32, start_virtual: b
     """Contour centres along a path of nodes, from ``path[0]`` to ``path[-1]``.
 
     The first point is ``path[0]``'s virtual node toward ``path[1]`` (or its position), the last
-    is ``path[-1]``'s position (its vertex for a leaf).
+    is ``path[-1]``'s position (its vertex for a leaf); the line passes through the virtual
+    node of each node in between, on the arc it arrives by.
+
+    Parameters
+    ----------
+    body : BodyGraph
+        From :func:`skelframe_plugins.toolkit.body_graph.analyse_graph`.
+    path : list of int
+        At least two nodes, each joined to the next by an arc (for example
+        ``body.farthest_leaf_path(u, w)`` or a stretch of ``body.axis``).
+    per_arc : int, optional
+        Levels sampled strictly inside each arc, evenly in f (an empty contour is skipped).
+    start_virtual : bool, optional
+        Start at ``path[0]``'s virtual node toward ``path[1]`` (default) rather than at
+        ``path[0]``'s position.
+
+    Returns
+    -------
+    Line
+        ``points (q, 3) float64`` with their arcs, levels and contour widths.
+
+    Raises
+    ------
+    KeyError
+        Two consecutive nodes of ``path`` are not joined by an arc of ``body.G``.
     """
     pts, arcs, levels, widths = [], [], [], []
     for i, (a, b) in enumerate(zip(path[:-1], path[1:])):
@@ -89,7 +155,33 @@ def toward_surface(body: BodyGraph, line: Line, i: int, direction: np.ndarray, a
     """Sample ``i`` of ``line`` moved toward the surface along ``direction``.
 
     The target is the point of that sample's contour furthest along ``direction`` (the back,
-    for the spine); ``amount`` 0 keeps the centre, 1 reaches the surface.
+    for the spine); ``amount`` 0 keeps the centre, 1 reaches the surface. The joint moves
+    along ``direction`` only, so it stays in the body's mid-plane.
+
+    Parameters
+    ----------
+    body : BodyGraph
+        The body graph ``line`` was sampled on.
+    line : Line
+        A centre line from :func:`sample_path` or :func:`limb_line`.
+    i : int
+        Index of the sample to move (``line.index_at(frac)`` for a fraction of its length).
+    direction : (3,) float64
+        Where to move, any length (``frame.up`` for the back); a zero vector moves nothing.
+    amount : float
+        Fraction of the way from the centre to the surface.
+
+    Returns
+    -------
+    (3,) float64
+        The moved point, a new array (the sample itself when its contour is empty).
+
+    Raises
+    ------
+    IndexError
+        ``i`` is not an index of ``line``.
+    KeyError
+        The sample's arc is not in ``body`` (``line`` was sampled on another body graph).
     """
     p = line.points[i]
     a, b = line.arcs[i]
@@ -106,7 +198,24 @@ def toward_surface(body: BodyGraph, line: Line, i: int, direction: np.ndarray, a
 
 
 def narrowest_fraction(line: Line, lo: float, hi: float, default: float) -> float:
-    """Fraction of the length in ``[lo, hi]`` where the contour is shortest (a neck, a wrist)."""
+    """The fraction of the length in ``[lo, hi]`` where the contour is shortest (a neck, a wrist).
+
+    Parameters
+    ----------
+    line : Line
+        A centre line with contour ``widths`` (from :func:`sample_path`).
+    lo, hi : float
+        The range of fractions of ``line.total`` to search, ends included.
+    default : float
+        What to return when there is nothing to measure.
+
+    Returns
+    -------
+    float
+        ``length[i] / total`` of the sample with the shortest contour in the range (the
+        first one on a tie); ``default`` when the line has no widths, zero length, or no
+        measured sample in the range.
+    """
     if line.widths is None or line.total <= 0:
         return default
     fr = line.length / line.total
@@ -118,8 +227,29 @@ def narrowest_fraction(line: Line, lo: float, hi: float, default: float) -> floa
 
 
 def bend_fraction(line: Line, lo: float, hi: float, default: float, min_angle_deg: float = 12.0) -> float:
-    """Fraction of the length in ``[lo, hi]`` where the line bends most; ``default`` if it is
-    nearly straight there (no bend above ``min_angle_deg`` over a window of the line)."""
+    """The fraction of the length in ``[lo, hi]`` where the line bends most (an elbow, a knee).
+
+    The bend at a sample is the angle between the chords to the samples a window before and
+    after it (a tenth of the samples, at least 2).
+
+    Parameters
+    ----------
+    line : Line
+        A centre line (from :func:`sample_path` or :func:`limb_line`).
+    lo, hi : float
+        The range of fractions of ``line.total`` to search, ends included.
+    default : float
+        What to return when the line is nearly straight there.
+    min_angle_deg : float, optional
+        The smallest bend, in degrees, that counts.
+
+    Returns
+    -------
+    float
+        ``length[i] / total`` of the sharpest bend in the range (the first one on a tie);
+        ``default`` when no bend reaches ``min_angle_deg``, the line has fewer than 7
+        samples or zero length.
+    """
     P, L = line.points, line.length
     if len(P) < 7 or line.total <= 0:
         return default
@@ -142,7 +272,20 @@ def bend_fraction(line: Line, lo: float, hi: float, default: float, min_angle_de
 
 @dataclass
 class Girdle:
-    """A branching node of the axis with its pair of limbs (shoulders or pelvis)."""
+    """A branching node of the axis with its pair of limbs (shoulders or pelvis).
+
+    Made by :func:`find_girdles`; the parameters are also its attributes.
+
+    Parameters
+    ----------
+    node : int
+        The axis node the limbs branch from.
+    limbs : list of int, length 2
+        The two neighbour nodes starting the paired limbs, sorted
+        (``limb_line(body, node, limbs[k])`` is limb ``k``'s centre line).
+    extra : list of int
+        The node's other off-axis neighbours (a tail, ears ...), sorted.
+    """
 
     node: object
     limbs: list            # the two neighbour nodes starting the paired limbs
@@ -150,10 +293,21 @@ class Girdle:
 
 
 def find_girdles(body: BodyGraph) -> list[Girdle]:
-    """Axis nodes where the symmetry search found a pair of like branches, from the head.
+    """The axis nodes where the symmetry search found a pair of like branches, from the head.
 
     The pair is the class of two members with the longest extent; other off-axis branches
-    of the node are kept as ``extra``.
+    of the node are kept as ``extra``. For a biped or a quadruped the last two girdles are
+    the shoulders ``E`` and the pelvis ``B``.
+
+    Parameters
+    ----------
+    body : BodyGraph
+        From :func:`skelframe_plugins.toolkit.body_graph.analyse_graph`.
+
+    Returns
+    -------
+    list of Girdle
+        In order along the axis from the head; empty when no axis node has a pair.
     """
     out = []
     on = set(body.axis)
@@ -174,7 +328,31 @@ def find_girdles(body: BodyGraph) -> list[Girdle]:
 
 
 def limb_line(body: BodyGraph, girdle_node, first) -> Line:
-    """Centre line of a limb, from its virtual node at the girdle to its farthest leaf."""
+    """The centre line of a limb, from its virtual node at the girdle to its farthest leaf.
+
+    ``sample_path(body, body.farthest_leaf_path(girdle_node, first))``.
+
+    Parameters
+    ----------
+    body : BodyGraph
+        From :func:`skelframe_plugins.toolkit.body_graph.analyse_graph`.
+    girdle_node : int
+        The node the limb branches from (``Girdle.node``).
+    first : int
+        The limb's first node, a neighbour of ``girdle_node`` (one of ``Girdle.limbs``).
+
+    Returns
+    -------
+    Line
+        From the limb's virtual node at the girdle to the tip of its longest branch.
+
+    Raises
+    ------
+    KeyError
+        ``first`` is not a neighbour of ``girdle_node`` in ``body``.
+    networkx.NetworkXError
+        ``first`` is not a node of ``body.T``.
+    """
     return sample_path(body, body.farthest_leaf_path(girdle_node, first))
 
 
@@ -187,6 +365,19 @@ def detection_evidence(body: BodyGraph) -> dict:
     The virtual nodes of a biped's arms lie on either side of ``E`` at its own level, so that
     triangle is flat; we take each limb's point a quarter of the way down its centre line,
     where the triangle is well shaped, and keep the paper's test.
+
+    Parameters
+    ----------
+    body : BodyGraph
+        From :func:`skelframe_plugins.toolkit.body_graph.analyse_graph`.
+
+    Returns
+    -------
+    dict
+        ``girdles`` (int: how many, see :func:`find_girdles`), ``radial`` (int: the largest
+        class of like branches), ``class_sizes`` (list of list of int, per axis step); with
+        two girdles or more at distinct places also ``dot_shoulders`` and ``dot_hips``
+        (float in [0, 1], rounded to 4 decimals). Plain Python values, JSON-ready.
     """
     g = find_girdles(body)
     ev = {"girdles": len(g), "radial": int(body.sym["radial"]["size"]),
@@ -214,7 +405,19 @@ def detection_evidence(body: BodyGraph) -> dict:
 
 @dataclass
 class BodyFrame:
-    """Orthonormal frame of the character: ``up``, ``forward``, ``left`` (3,) each."""
+    """The orthonormal frame of the character, made by :func:`body_frame`.
+
+    The parameters are also its attributes.
+
+    Parameters
+    ----------
+    up : (3,) float64
+        Unit vector away from the feet.
+    forward : (3,) float64
+        Unit vector the character faces, orthogonal to ``up``.
+    left : (3,) float64
+        ``up × forward``: the character's own left.
+    """
 
     up: np.ndarray
     forward: np.ndarray
@@ -227,10 +430,24 @@ def _unit(v):
 
 
 def body_frame(up: np.ndarray, forward: np.ndarray) -> BodyFrame:
-    """Frame from an up direction and a rough forward one (made orthogonal to up).
+    """The body's frame from an up direction and a rough forward one (made orthogonal to up).
 
     Left is ``up × forward``: with +Y up and facing +Z, the character's left is +X, the
     convention of glTF and of the artists' rigs in ../shared/data.
+
+    Parameters
+    ----------
+    up : (3,) float64
+        Up, any length (e.g. from the feet toward the pelvis); a numpy array.
+    forward : (3,) float64
+        Roughly forward, any length (e.g. from the pelvis toward the shoulders); only its
+        part orthogonal to ``up`` counts.
+
+    Returns
+    -------
+    BodyFrame
+        Unit vectors ``up``, ``forward``, ``left``. Nothing is raised: a zero ``up``, or a
+        ``forward`` parallel to ``up``, gives zero vectors where no direction is defined.
     """
     up = _unit(up)
     fwd = _unit(forward - (forward @ up) * up)
@@ -238,12 +455,40 @@ def body_frame(up: np.ndarray, forward: np.ndarray) -> BodyFrame:
 
 
 class SkeletonBuilder:
-    """Collects named joints, parents before children."""
+    """Collects named joints, parents before children, then builds the Skeleton.
+
+    Takes no parameters. Its attributes ``joints`` (list of (3,) float64), ``parents``
+    (list of int, -1 for the root), ``names`` and ``labels`` (lists of str) hold what
+    :meth:`add` was given, in order.
+    """
 
     def __init__(self):
         self.joints, self.parents, self.names, self.labels = [], [], [], []
 
     def add(self, name: str, p, parent: int | None, label: str | None = None) -> int:
+        """Add one joint.
+
+        Parameters
+        ----------
+        name : str
+            The joint's name, unique in the skeleton (``"upper_arm_l"``).
+        p : (3,) float
+            Its position, in the mesh's coordinates.
+        parent : int or None
+            Index of its parent, as an earlier :meth:`add` returned it; None for the root.
+        label : str, optional
+            Its anatomical label; the name when not given (or empty).
+
+        Returns
+        -------
+        int
+            The new joint's index, to pass as ``parent`` to its children.
+
+        Raises
+        ------
+        ValueError
+            A joint of that name was already added.
+        """
         if name in self.names:
             raise ValueError(f"duplicate joint name {name}")
         self.joints.append(np.asarray(p, float))
@@ -253,6 +498,26 @@ class SkeletonBuilder:
         return len(self.joints) - 1
 
     def build(self, template: str, info: dict):
+        """The joints added so far as a Skeleton.
+
+        Parameters
+        ----------
+        template : str
+            The template's name, recorded as ``Skeleton.template``.
+        info : dict
+            JSON-serialisable evidence, recorded as ``Skeleton.info``.
+
+        Returns
+        -------
+        skelframe.artifacts.Skeleton
+            ``joints (j, 3) float64``, ``parents (j,) int64``, names and labels in the
+            order of :meth:`add`.
+
+        Raises
+        ------
+        ValueError
+            No joint was added, or a parent is not an earlier joint (the Skeleton's checks).
+        """
         from skelframe.artifacts import Skeleton
 
         return Skeleton(np.array(self.joints), np.array(self.parents), tuple(self.names),

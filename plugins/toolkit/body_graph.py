@@ -23,32 +23,66 @@ __all__ = ["BodyGraph", "analyse_graph", "arc_end_level"]
 
 
 def arc_end_level(e: dict, node) -> float:
-    """The value at which arc ``e`` meets ``node``."""
+    """The field value at which arc ``e`` meets its end ``node``.
+
+    Parameters
+    ----------
+    e : dict
+        Attributes of one arc of a contour graph, as :meth:`BodyGraph.arc` gives them: its
+        end nodes ``lo`` and ``hi`` and the field values ``f_lo`` and ``f_hi`` there.
+    node : int
+        One end of the arc.
+
+    Returns
+    -------
+    float
+        ``e["f_lo"]`` when ``node`` is the arc's lower end ``e["lo"]``, else ``e["f_hi"]``
+        (also for a node that is not an end of the arc: pass one of its ends).
+
+    Raises
+    ------
+    KeyError
+        ``e`` has no ``lo``, ``f_lo`` or ``f_hi`` (it is not an arc's attributes).
+    """
     return e["f_lo"] if e["lo"] == node else e["f_hi"]
 
 
 @dataclass
 class BodyGraph:
-    """A contour tree rooted at the head, embedded.
+    """A contour tree rooted at the head, embedded: what :func:`analyse_graph` returns.
 
-    Attributes
+    Build it with :func:`analyse_graph`, not by hand; the parameters are also its attributes.
+    Nodes are the contour graph's node ids (ints).
+
+    Parameters
     ----------
+    mesh : skelframe.artifacts.Mesh
+        The mesh the graph was built on (``vertices (n, 3) float64``, ``faces (m, 3) int64``).
+    values : (n,) float64
+        The scalar field on its vertices (``ScalarField.values``).
     G : networkx.MultiGraph
-        The filtered graph with its loops cut (a tree; arc attributes as in ContourGraph).
+        The filtered graph with its loops cut (a tree). Nodes carry ``f``, ``vertex`` and
+        ``kind``; arcs carry ``lo``, ``hi``, ``f_lo``, ``f_hi`` and the triangles they stand
+        for, ``tris (p,) int`` with their value intervals ``span (p, 2) float64``.
     T : networkx.Graph
         The same tree without arc attributes.
-    head : node
-    axis : list of nodes
-        The symmetry axis from the head (Algorithm 1).
-    pos : dict node -> (3,) float64
-        Where each node is embedded.
-    virtual : dict (node, neighbour) -> (3,) float64
-        The virtual node of ``node`` on its arc toward ``neighbour``, for every interior node.
+    head : int
+        The head node, root of the symmetry search.
+    axis : list of int
+        The symmetry axis as a node path from the head (Algorithm 1).
+    pos : dict of int to (3,) float64
+        Where each node is embedded: a leaf at its vertex, an axis node at its virtual node
+        toward the head, any other node at the mean of its virtual nodes.
+    virtual : dict of (int, int) to (3,) float64
+        ``virtual[(u, w)]``: the virtual node of ``u`` on its arc toward ``w`` (the centre of
+        that arc's contour at ``u``'s level), for every interior node ``u``.
     sym : dict
-        The symmetry search's evidence (class sizes per step, radial size).
-    cut : list
+        The symmetry search's evidence: ``nodes`` (the axis), ``steps`` (per axis node: its
+        ``node``, the ``classes`` of like branches and their ``class_sizes``) and ``radial``
+        (the largest class's ``size`` and its ``node``).
+    cut : list, optional
         Arcs removed to cut the loops that ungluing left.
-    contacts : list
+    contacts : list, optional
         Join nodes unglued (touching parts), see :mod:`skelframe_plugins.lib.contacts`.
     """
 
@@ -66,28 +100,108 @@ class BodyGraph:
 
     @property
     def f(self) -> dict:
+        """The field value of every node of ``G``: a new ``dict`` of int to float at each access."""
         return {u: d["f"] for u, d in self.G.nodes(data=True)}
 
     def arc(self, u, w) -> dict:
-        """Attributes of the arc between neighbours ``u`` and ``w``."""
+        """The attributes of the arc between the neighbouring nodes ``u`` and ``w``.
+
+        Parameters
+        ----------
+        u, w : int
+            Two nodes of ``G`` joined by an arc, in either order.
+
+        Returns
+        -------
+        dict
+            The arc's attributes (``lo``, ``hi``, ``f_lo``, ``f_hi``, ``tris (p,) int``,
+            ``span (p, 2) float64``), the graph's own dict: do not modify it.
+
+        Raises
+        ------
+        KeyError
+            ``u`` or ``w`` is not a node of ``G``, or no arc joins them.
+        """
         (k, e), = ((k, e) for k, e in self.G[u][w].items())
         return e
 
     def is_leaf(self, u) -> bool:
+        """Whether ``u`` is a leaf of the tree (an extremity or the head).
+
+        Parameters
+        ----------
+        u : int
+            A node of ``T``.
+
+        Returns
+        -------
+        bool
+            True when ``u`` has at most one neighbour in ``T``.
+
+        Raises
+        ------
+        networkx.NetworkXError
+            ``u`` is not a node of ``T``.
+        """
         return self.T.degree(u) <= 1
 
     def interior_axis(self) -> list:
+        """The nodes of the symmetry axis that are not leaves, in order from the head.
+
+        Returns
+        -------
+        list of int
+            ``axis`` without its leaves (the head and, usually, the tail's tip).
+        """
         return [u for u in self.axis if not self.is_leaf(u)]
 
     def branches(self, u) -> list:
-        """Neighbours of an axis node that are off the axis."""
+        """The neighbours of an axis node that are off the axis (its limbs, a tail ...).
+
+        Parameters
+        ----------
+        u : int
+            A node of ``axis``.
+
+        Returns
+        -------
+        list of int
+            The neighbours of ``u`` in ``T`` other than the axis nodes just before and after
+            it, sorted.
+
+        Raises
+        ------
+        ValueError
+            ``u`` is not on the axis.
+        """
         on = set(self.axis)
         i = self.axis.index(u)
         axis_nbrs = {self.axis[j] for j in (i - 1, i + 1) if 0 <= j < len(self.axis)}
         return sorted(w for w in self.T.neighbors(u) if w not in axis_nbrs or w not in on)
 
     def farthest_leaf_path(self, u, w) -> list:
-        """Path from ``u`` through ``w`` to the leaf of that branch reaching furthest in f."""
+        """The path from ``u`` through ``w`` to the leaf of that branch reaching furthest in f.
+
+        At every fork the walk takes the sub-branch whose nodes reach furthest from ``f[u]``
+        (ties: the lower node id), so a limb's path ends at its longest finger or toe.
+
+        Parameters
+        ----------
+        u : int
+            The node the branch starts from (a girdle).
+        w : int
+            A neighbour of ``u`` in ``T``: the first node of the branch.
+
+        Returns
+        -------
+        list of int
+            ``[u, w, ..., leaf]``.
+
+        Raises
+        ------
+        networkx.NetworkXError
+            ``w`` is not a node of ``T``.
+        """
         f = self.f
         path = [u, w]
         prev, cur = u, w
@@ -104,12 +218,32 @@ class BodyGraph:
             prev, cur = cur, x
 
     def centre_line(self, path: list, samples_per_arc: int = 24, from_virtual=True) -> np.ndarray:
-        """Contour centres along a path of nodes, end points included.
+        """Contour centres along a path of nodes, end points included, as bare points.
+
+        :func:`skelframe_plugins.toolkit.anatomy.sample_path` gives the same kind of line
+        with each sample's arc, level and contour length.
+
+        Parameters
+        ----------
+        path : list of int
+            At least two nodes, each joined to the next by an arc of ``G``.
+        samples_per_arc : int, optional
+            Levels sampled strictly inside each arc, evenly in f (an empty contour is skipped).
+        from_virtual : bool, optional
+            Start at ``path[0]``'s virtual node toward ``path[1]`` (default) rather than at
+            ``path[0]``'s position.
 
         Returns
         -------
         (q, 3) float64
-            From the first node (or its virtual node toward the path) to the last node.
+            From the first node (or its virtual node toward the path) to the last node (its
+            virtual node toward the path, or its position for a leaf), through the virtual
+            nodes of the nodes in between; repeated points are dropped.
+
+        Raises
+        ------
+        KeyError
+            Two consecutive nodes of ``path`` are not joined by an arc.
         """
         pts = []
         for a, b in zip(path[:-1], path[1:]):
@@ -140,7 +274,9 @@ def analyse_graph(mesh, field, cg, store: dict | None = None) -> BodyGraph:
     Parameters
     ----------
     mesh : skelframe.artifacts.Mesh
+        The mesh the graph was built on (a template's ``mesh`` argument).
     field : skelframe.artifacts.ScalarField
+        The field the graph was built from, ``values (n,) float64``.
     cg : skelframe.artifacts.ContourGraph
         The filtered graph. The symmetry search uses the tolerance the graph builder chose
         the graph with (``cg.info["symmetry_tolerance"]``; the library's default when the
@@ -154,6 +290,11 @@ def analyse_graph(mesh, field, cg, store: dict | None = None) -> BodyGraph:
     -------
     BodyGraph
         Shared between the stages of a run: treat it as read-only.
+
+    Raises
+    ------
+    StageError
+        The head node is gone from the graph (one clear line).
     """
     tol = float(cg.info.get("symmetry_tolerance", DEFAULT_TOLERANCE))
     if store is None:

@@ -15,7 +15,23 @@ __all__ = ["check_field_input", "extrema_info", "is_positive_number"]
 
 
 def is_positive_number(x, lo: float = 0.0, hi: float = math.inf) -> bool:
-    """True for a finite real ``lo < x <= hi`` that is not a bool (``True`` is not a number here)."""
+    """True for a finite real ``lo < x <= hi`` that is not a bool (``True`` is not a number here).
+
+    Parameters
+    ----------
+    x : object
+        The value to test (a stage parameter); any type.
+    lo : float, optional
+        Exclusive lower bound.
+    hi : float, optional
+        Inclusive upper bound.
+
+    Returns
+    -------
+    bool
+        Whether ``x`` is a Python ``int`` or ``float`` (``numpy.float64`` counts, numpy
+        integers do not), finite and in ``(lo, hi]``. Never raises.
+    """
     return (isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
             and lo < x <= hi)
 
@@ -26,13 +42,16 @@ def check_field_input(mesh, endpoints, field: str) -> tuple[int, np.ndarray]:
     Parameters
     ----------
     mesh : skelframe.artifacts.Mesh
+        The mesh to solve on, ``vertices (n, 3) float64``, ``faces (m, 3) int64``.
     endpoints : skelframe.artifacts.Endpoints
+        The head and the extremities, ``vertices (k,) int64``.
     field : str
         Name of the calling field, for the message.
 
     Returns
     -------
     head : int
+        The head's vertex id.
     extremities : (k,) int64
         Distinct extremity ids, the head removed, sorted (a stable order for the solves).
 
@@ -65,9 +84,11 @@ def extrema_info(mesh, values: np.ndarray, constrained) -> dict:
     Parameters
     ----------
     mesh : skelframe.artifacts.Mesh
+        The mesh the field lives on (its edge graph, ``Mesh.adjacency``).
     values : (n,) float64
+        The field, one value per vertex.
     constrained : (k,) int
-        The head and the extremities: the extrema a skeleton wants.
+        The head first, then the extremities: the extrema a skeleton wants.
 
     Returns
     -------
@@ -75,6 +96,11 @@ def extrema_info(mesh, values: np.ndarray, constrained) -> dict:
         ``minima``, ``maxima``: all strict local extrema; ``free_minima``, ``free_maxima``:
         those that are not constrained vertices (what the filtering has to remove);
         ``head_is_min``: whether the head is the global minimum. Plain ints and bools.
+
+    Raises
+    ------
+    IndexError
+        ``constrained`` is empty.
     """
     mins, maxs = local_extrema(mesh.adjacency, values)
     fmin, fmax = free_extrema(mesh.adjacency, values, constrained)

@@ -19,7 +19,43 @@ __all__ = ["Trunk", "side_of_pair", "line_from", "add_chain", "add_tail", "add_e
 
 
 class Trunk:
-    """The axis split into neck (E to head), spine (B to E) and tail (beyond B)."""
+    """The axis split into neck (E to head), spine (B to E) and tail (beyond B), with the limbs.
+
+    ``E`` and ``B`` are the last two girdles on the axis from the head
+    (:func:`skelframe_plugins.toolkit.anatomy.find_girdles`): the shoulders and the pelvis.
+
+    Parameters
+    ----------
+    body : BodyGraph
+        From :func:`skelframe_plugins.toolkit.body_graph.analyse_graph`.
+    kind : str
+        The template's name, for the error message (``"bird"``).
+
+    Attributes
+    ----------
+    body : BodyGraph
+        The ``body`` given.
+    E, B : Girdle
+        The shoulders and the pelvis.
+    others : list of Girdle
+        The girdles nearer the head than ``E`` (antennae, a second pair of arms ...).
+    spine : Line
+        Centre line from the pelvis ``B`` to the shoulders ``E``.
+    neck : Line
+        Centre line from the shoulders ``E`` to the head's tip.
+    tail_path : list of int or None
+        The axis from ``B`` to its end (a tail), or None when the axis ends at ``B``; see
+        :func:`add_tail`.
+    front, hind : list of Line, length 2
+        The centre lines of the limbs at ``E`` and at ``B``, in the order of
+        ``Girdle.limbs`` (:func:`side_of_pair` tells left from right).
+
+    Raises
+    ------
+    StageError
+        The axis has fewer than two girdles: one clear line that names ``kind`` and
+        suggests ``--template none``.
+    """
 
     def __init__(self, body: BodyGraph, kind: str):
         g = find_girdles(body)
@@ -38,19 +74,67 @@ class Trunk:
         self.hind = [limb_line(body, self.B.node, w) for w in self.B.limbs]
 
     def down(self) -> np.ndarray:
-        """Mean direction of the four limbs, girdle to tip."""
+        """The mean direction of the four limbs, from girdle to tip (down, for a standing animal).
+
+        Returns
+        -------
+        (3,) float64
+            The mean of the four vectors from each limb line's first point to its last, not
+            normalised.
+        """
         v = [ln.points[-1] - ln.points[0] for ln in self.front + self.hind]
         return np.mean(v, axis=0)
 
 
 def side_of_pair(lines: list[Line], origin: np.ndarray, frame: BodyFrame) -> list[str]:
-    """``["l", "r"]`` or ``["r", "l"]`` for a pair of limbs, from the body's left axis."""
+    """Which limb of a pair is left and which right, from the body's left axis.
+
+    Parameters
+    ----------
+    lines : list of Line, length 2
+        The pair's centre lines (``Trunk.front`` or ``Trunk.hind``); each line's fourth
+        sample (or its last, for a shorter line) is compared.
+    origin : (3,) float64
+        The girdle's position (``body.pos[girdle.node]``).
+    frame : BodyFrame
+        The body's frame (:func:`skelframe_plugins.toolkit.anatomy.body_frame`).
+
+    Returns
+    -------
+    list of str
+        ``["l", "r"]`` or ``["r", "l"]``, one side per line in order (the first line is
+        ``"l"`` on a tie): the ``side`` to pass to :func:`add_chain`.
+
+    Raises
+    ------
+    IndexError
+        Fewer than two lines, or a line without samples.
+    """
     s = [float((ln.points[min(len(ln.points) - 1, 3)] - origin) @ frame.left) for ln in lines]
     return ["l", "r"] if s[0] >= s[1] else ["r", "l"]
 
 
 def line_from(p: np.ndarray, line: Line) -> Line:
-    """``line`` with the point ``p`` put in front of it."""
+    """``line`` with the point ``p`` put in front of it (a limb that starts at a girdle joint).
+
+    Parameters
+    ----------
+    p : (3,) float
+        The new first point.
+    line : Line
+        A line with at least one sample; it is not modified.
+
+    Returns
+    -------
+    Line
+        A new line of ``q + 1`` samples: lengths recomputed from ``p``, the first sample's
+        arc and level repeated for ``p``, and a NaN width for it (when ``line`` has widths).
+
+    Raises
+    ------
+    IndexError
+        ``line`` has no samples.
+    """
     P = np.concatenate([np.asarray(p, float)[None], line.points])
     L = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
     W = None if line.widths is None else np.concatenate([[np.nan], line.widths])
@@ -59,7 +143,35 @@ def line_from(p: np.ndarray, line: Line) -> Line:
 
 def add_chain(sk: SkeletonBuilder, line: Line, parent: int, names: list[str], fracs: list[float],
               side: str = "") -> int:
-    """Joints along ``line`` at the given length fractions, each child of the previous."""
+    """Joints along ``line`` at the given length fractions, each child of the previous.
+
+    Parameters
+    ----------
+    sk : SkeletonBuilder
+        The skeleton being built; the joints are added to it.
+    line : Line
+        The limb's centre line.
+    parent : int
+        Index of the joint the chain hangs from (the chest, the hips).
+    names : list of str
+        The joints' names, without the side (``["thigh", "shin", "foot"]``).
+    fracs : list of float
+        Where each joint goes, as fractions of ``line.total`` (:meth:`Line.at`); as many as
+        ``names`` (extra entries of the longer list are ignored).
+    side : str, optional
+        ``"l"`` or ``"r"`` (from :func:`side_of_pair`): appended as ``_l`` / ``_r`` to every
+        name; ``""`` for none.
+
+    Returns
+    -------
+    int
+        Index of the chain's last joint (``parent`` when no joint was added).
+
+    Raises
+    ------
+    ValueError
+        A joint of one of these names is already in ``sk``.
+    """
     suffix = f"_{side}" if side else ""
     for name, fr in zip(names, fracs):
         parent = sk.add(f"{name}{suffix}", line.at(fr), parent)
@@ -68,9 +180,42 @@ def add_chain(sk: SkeletonBuilder, line: Line, parent: int, names: list[str], fr
 
 def add_tail(sk: SkeletonBuilder, body: BodyGraph, path: list, parent: int, frame: BodyFrame,
              count: int, back: float, end_joint: bool = False) -> list:
-    """``tail_01 … tail_NN`` along the tail, the first pushed toward the back, the last at
-    58% of the tail, closer together near the root (``tail_end`` at the tip with
-    ``end_joint``)."""
+    """Joints ``tail_01 … tail_NN`` along the tail, closer together near the root.
+
+    The first is pushed toward the back, the last is at 58% of the tail (``tail_end`` at
+    the tip with ``end_joint``).
+
+    Parameters
+    ----------
+    sk : SkeletonBuilder
+        The skeleton being built; the joints are added to it.
+    body : BodyGraph
+        From :func:`skelframe_plugins.toolkit.body_graph.analyse_graph`.
+    path : list of int
+        The tail's nodes from the pelvis (``Trunk.tail_path``).
+    parent : int
+        Index of the joint the tail hangs from (the hips).
+    frame : BodyFrame
+        The body's frame: ``tail_01`` moves toward ``frame.up``.
+    count : int
+        Number of ``tail_NN`` joints.
+    back : float
+        How far ``tail_01`` moves toward the back, as in :func:`toward_surface`.
+    end_joint : bool, optional
+        Also add ``tail_end`` at 97% of the tail.
+
+    Returns
+    -------
+    list of int
+        Indices of ``tail_01 … tail_NN`` in order (``tail_end`` is not in it).
+
+    Raises
+    ------
+    KeyError
+        Two consecutive nodes of ``path`` are not joined by an arc.
+    ValueError
+        ``sk`` already has a joint named ``tail_NN`` or ``tail_end``.
+    """
     line = sample_path(body, path)
     idx = []
     for k in range(count):
@@ -91,6 +236,34 @@ def add_extras(sk: SkeletonBuilder, body: BodyGraph, trunk_: Trunk, frame: BodyF
 
     Branches between the shoulders and the head are ``ear``\\ s when paired, else
     ``appendage_NN``; anything else is an ``appendage_NN``. Each gets two joints.
+
+    Parameters
+    ----------
+    sk : SkeletonBuilder
+        The skeleton being built, its trunk and limbs already added; the chains are added to it.
+    body : BodyGraph
+        From :func:`skelframe_plugins.toolkit.body_graph.analyse_graph`.
+    trunk_ : Trunk
+        The body's trunk (its shoulders ``E`` tell ears from other appendages).
+    frame : BodyFrame
+        The body's frame, for the sides of a pair.
+    attach : dict of int to int
+        Axis node -> index of the joint its branches hang from; a branch of another axis
+        node hangs from the placed joint nearest to the node.
+    used : set of (int, int)
+        ``(axis node, neighbour)`` pairs a template slot already took (the limbs, the tail).
+
+    Returns
+    -------
+    list of str
+        The name of each chain's first joint (``ear_l``, ``appendage_01`` ...), in the
+        order added.
+
+    Raises
+    ------
+    ValueError
+        ``sk`` has no joint yet for a branch with no ``attach`` entry, or already has a
+        joint of one of the new names.
     """
     added = []
     count = 0

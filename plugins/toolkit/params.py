@@ -5,19 +5,71 @@ __all__ = ["is_number", "is_int", "check_fractions"]
 
 
 def is_number(v, lo: float, hi: float, open_lo: bool = False, open_hi: bool = False) -> bool:
-    """A real number (not a bool) in [lo, hi], with open ends on request."""
+    """True for a real number (not a bool) in [lo, hi], with open ends on request.
+
+    Parameters
+    ----------
+    v : object
+        The value to test (a stage parameter); any type.
+    lo, hi : float
+        The bounds.
+    open_lo, open_hi : bool, optional
+        Exclude ``lo`` or ``hi`` itself.
+
+    Returns
+    -------
+    bool
+        Whether ``v`` is a Python ``int`` or ``float`` (``numpy.float64`` counts, numpy
+        integers do not) in the range; False for NaN. Never raises.
+    """
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         return False
     return (lo < v if open_lo else lo <= v) and (v < hi if open_hi else v <= hi)
 
 
 def is_int(v, lo: int, hi: int) -> bool:
-    """An integer (not a bool) in [lo, hi]."""
+    """True for an integer (not a bool) in [lo, hi].
+
+    Parameters
+    ----------
+    v : object
+        The value to test (a stage parameter); any type.
+    lo, hi : int
+        The bounds, both included.
+
+    Returns
+    -------
+    bool
+        Whether ``v`` is a Python ``int`` (numpy integers do not count) in the range.
+        Never raises.
+    """
     return isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi
 
 
 def check_fractions(stage, name: str) -> None:
-    """``stage.<name>`` must be an increasing list of 1-8 numbers in (0, 1)."""
+    """Check that ``stage.<name>`` is an increasing list of 1-8 numbers in (0, 1).
+
+    For a stage's ``validate()``, e.g. ``check_fractions(self, "spine_fractions")``.
+
+    Parameters
+    ----------
+    stage : skelframe.stages.Stage
+        The stage whose parameter to check.
+    name : str
+        The parameter's name, an attribute of ``stage``.
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    ConfigError
+        It is not a list or tuple of 1 to 8 numbers in (0, 1), in non-decreasing order:
+        ``<kind>.<name> must be an increasing list of 1-8 numbers in (0, 1), got ...``.
+    AttributeError
+        ``stage`` has no attribute ``name``.
+    """
     v = getattr(stage, name)
     ok = (isinstance(v, (list, tuple)) and 1 <= len(v) <= 8 and list(v) == sorted(v)
           and all(is_number(x, 0, 1, True, True) for x in v))
