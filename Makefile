@@ -1,5 +1,6 @@
 # make demo : set everything up and build the fox's skeleton (outputs in out/fox)
 # make test : set everything up (with the test extras) and run the test suite
+# make clean: remove what they made, the virtualenv included
 PYTHON ?= python3.11
 VENV   ?= .venv
 BIN    := $(VENV)/bin
@@ -14,13 +15,19 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 
-# one stamp per set of inputs, so a changed pyproject.toml reinstalls
-$(VENV)/.installed: pyproject.toml Makefile | $(BIN)/python
+# one stamp per set of extras, so a changed pyproject.toml or EXTRAS reinstalls; extras
+# another stamp installed that this set leaves out (cvxopt for EXTRAS=test) are removed
+comma := ,
+STAMP := $(VENV)/.installed-$(subst $(comma),-,$(EXTRAS))
+
+$(STAMP): pyproject.toml Makefile | $(BIN)/python
 	./scripts/system-deps.sh
+	@rm -f $(VENV)/.installed-*
 	$(BIN)/python -m pip install -q -e ".[$(EXTRAS)]"
+	@case ",$(EXTRAS)," in *,cholmod,*) ;; *) $(BIN)/python -m pip uninstall -q -y cvxopt 2>/dev/null || true;; esac
 	@touch $@
 
-install: $(VENV)/.installed
+install: $(STAMP)
 
 demo: install
 	$(BIN)/skelframe run examples/fox/fox.ply --head 148 -o $(OUT)
@@ -32,5 +39,6 @@ test: install
 bench: install
 	$(BIN)/python benchmarks/bench_pipeline.py
 
+# everything the set-up and the runs made: outputs, build files and the virtualenv
 clean:
-	rm -rf out build *.egg-info .pytest_cache
+	rm -rf out build *.egg-info .pytest_cache .hypothesis $(VENV)

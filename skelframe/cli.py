@@ -26,7 +26,9 @@ class _Parser(argparse.ArgumentParser):
         raise SkelframeError(f"{message} (see '{self.prog} --help')")
 
 
-def _build_parser() -> argparse.ArgumentParser:
+def _build_parser(formats: str | None = None) -> argparse.ArgumentParser:
+    """The command line; ``formats`` lists the exporters in ``run --help`` (loading the
+    registry for it costs half a second, so only the help asks for it)."""
     p = _Parser(prog="skelframe", description="Animation skeletons from triangle meshes.")
     p.add_argument("--version", action="version", version=f"skelframe {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -45,14 +47,20 @@ def _build_parser() -> argparse.ArgumentParser:
     r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. graph.sigma=0.01 (repeatable)")
     r.add_argument("--export", default=None, metavar="FORMATS",
-                   help="comma-separated formats to write (default: all default exporters)")
+                   help="comma-separated formats to write" + (f": {formats}" if formats else "")
+                        + " (default: every exporter marked as a default)")
+    r.add_argument("--force", action="store_true",
+                   help="write into an output folder that holds files skelframe did not write "
+                        "(only skelframe's own files are replaced)")
 
     sub.add_parser("plugins", help="list every registered stage by kind")
 
     e = sub.add_parser("eval", help="compare a skeleton with a reference skeleton")
     e.add_argument("pred", metavar="PRED.json")
     e.add_argument("truth", metavar="TRUTH.json")
-    e.add_argument("--mesh", required=True, metavar="MESH", help="the mesh both skeletons belong to")
+    e.add_argument("--mesh", required=True, metavar="MESH",
+                   help="the mesh both skeletons belong to, in the same units and space (a skeleton "
+                        "mostly outside its bounding box is an error)")
     e.add_argument("--json", action="store_true", help="print the figures as JSON")
 
     c = sub.add_parser("compare", help="run the pipeline once per field (or parameter value) "
@@ -88,6 +96,7 @@ def _cmd_run(args) -> int:
     from .picking import resolve_vertex, resolve_vertices
     from .pipeline import Pipeline, ensure_writable_dir
     from .progress import Progress
+    from .outputs import check_outdir
     from .registry import get_registry
 
     config = load_config(args.config) if args.config else {}
@@ -106,6 +115,7 @@ def _cmd_run(args) -> int:
     pipe = Pipeline(config)  # unknown stages and parameters fail here, before any work
     out = Path(args.out)
     ensure_writable_dir(out, create=False)   # made only when the outputs are ready
+    check_outdir(out, pipe.output_names(), args.force)      # before any work, too
 
     progress = Progress(total=7)   # six stages, then the export
     t0 = time.perf_counter()
@@ -119,11 +129,15 @@ def _cmd_run(args) -> int:
     progress.say(f"{mesh.path}: {mesh.n_vertices} vertices, {mesh.n_faces} faces; head {head}")
     result = pipe.run(mesh, head, progress=progress, load_seconds=load_s)
     with progress.step("export " + ",".join(pipe.export_formats)):
-        files = pipe.export(result, out)
+        files = pipe.export(result, out, force=args.force)
     sk = result.skeleton
     rep = result.info.get("repair", {})
     if rep.get("summary"):
         print(f"repair ({rep.get('stage')}): {rep['summary']}")
+    reason = result.info.get("template", {}).get("reason")
+    if reason:
+        print(f"template auto: {reason}; the skeleton is the plain graph embedding "
+              f"(choose one with --template NAME)", file=sys.stderr)
     print(f"skeleton: {sk.n_joints} joints, template {sk.template}, "
           f"{result.timings['total']:.2f} s from reading the mesh to the skeleton")
     for f in files:
@@ -187,10 +201,21 @@ def _join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def _export_formats() -> str:
+    """``usd (default), bvh (default), json ...``: the registered exporters, for the help."""
+    from .registry import get_registry
+
+    reg = get_registry()
+    return ", ".join(f"{n} (default)" if reg.info("exporter", n).cls.default else n
+                     for n in reg.names("exporter"))
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = _build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    wants_help = bool(argv) and argv[0] == "run" and ("-h" in argv or "--help" in argv)
     try:
-        argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
+        parser = _build_parser(_export_formats() if wants_help else None)
+        argv = _join_negative_values(argv)
         args = parser.parse_args(argv)
         if args.command is None:
             parser.print_help()

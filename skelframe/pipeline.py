@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 import inspect
+import operator
 import os
 import tempfile
 import time
@@ -15,10 +16,10 @@ from pathlib import Path
 from typing import Any
 
 from .artifacts import ContourGraph, Endpoints, Mesh, Rig, ScalarField, Skeleton
-from .atomic import publish_dir
 from .config import DEFAULT_CONFIG, STAGE_TABLES, merge
 from .context import RunContext
 from .meshio import check_mesh
+from .outputs import check_outdir, publish
 from .errors import ConfigError, SkelframeError, StageError
 from .progress import Progress
 from .registry import Registry, get_registry
@@ -80,10 +81,15 @@ class Pipeline:
 
     Examples
     --------
+    The fox that ships with skelframe (run from the repository's root), head at vertex 148:
+
     >>> from skelframe import Pipeline, load_mesh
-    >>> result = Pipeline({"template": {"name": "none"}}).run(load_mesh("fox.ply"), head=148)
-    >>> result.skeleton.joints.shape            # doctest: +SKIP
-    (23, 3)
+    >>> mesh = load_mesh("examples/fox/fox.ply")
+    >>> result = Pipeline({"template": {"name": "none"}}).run(mesh, head=148)
+    >>> result.skeleton.joints.shape
+    (28, 3)
+    >>> result.skeleton.template
+    'none'
     """
 
     def __init__(self, config: dict | None = None, registry: Registry | None = None):
@@ -138,6 +144,16 @@ class Pipeline:
         load_seconds : float
             Time already spent reading the mesh, counted in ``timings["total"]``.
         """
+        try:   # an int or a numpy integer; not a bool, a float, a string or a point
+            if isinstance(head, bool):
+                raise TypeError
+            head = operator.index(head)
+        except TypeError:
+            shown = " ".join(repr(head).split())
+            shown = shown if len(shown) <= 60 else shown[:57] + "..."
+            raise SkelframeError(f"head must be an integer vertex id, got {type(head).__name__} {shown}; "
+                                 f"pass a vertex id, or resolve a point first with "
+                                 f"skelframe.picking.resolve_vertex(mesh, \"x,y,z\")") from None
         progress = progress or Progress(enabled=False)
         progress.total = progress.total or 6
         check_mesh(mesh)   # the CLI's reader checks too; code calling the API gets the same errors
@@ -258,6 +274,10 @@ class Pipeline:
             if score > best_score:
                 best, best_score = stage, float(score)
         decision = {"chosen": best if best == "none" else best.name, "candidates": scores}
+        if best == "none":
+            # say why, from each candidate's own evidence ("why" or "error" when it gives one)
+            decision["reason"] = "no template scored above 0: " + "; ".join(
+                f"{n} ({c.get('why') or c.get('error') or 'score 0'})" for n, c in scores.items())
         return best, decision
 
     # -- exporting ----------------------------------------------------------------------
@@ -273,23 +293,32 @@ class Pipeline:
             self.registry.info("exporter", f)  # raises with the list of available ones
         return list(dict.fromkeys(formats))
 
-    def export(self, result: RunResult, outdir: str | Path) -> list[Path]:
+    def export(self, result: RunResult, outdir: str | Path, force: bool = False) -> list[Path]:
         """Write every selected format into ``outdir``; all files appear, or none.
 
         Files are written into a staging folder inside ``outdir`` and moved into place
-        only when every exporter has succeeded.
+        only when every exporter has succeeded; then the files of an earlier run that this
+        one did not write again are removed (:mod:`skelframe.outputs`). A folder holding
+        files skelframe did not write is refused unless ``force``.
         """
         outdir = Path(outdir)
+        known = self.output_names()
+        check_outdir(outdir, known, force)
         ensure_writable_dir(outdir)
         staging = Path(tempfile.mkdtemp(prefix=".skelframe-", dir=outdir))
         try:
             for exp in self._exporters.values():
                 exp.write(result, staging / exp.filename)
-            return publish_dir(staging, outdir)
+            return publish(staging, outdir, known)
         finally:
             if staging.exists():
                 import shutil
                 shutil.rmtree(staging, ignore_errors=True)
+
+    def output_names(self) -> list[str]:
+        """The file names every registered exporter writes (what :mod:`skelframe.outputs`
+        counts as skelframe's own in an output folder)."""
+        return sorted({i.cls.filename for i in self.registry.infos("exporter") if i.cls.filename})
 
 
 def ensure_writable_dir(outdir: Path, create: bool = True) -> None:

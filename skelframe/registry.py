@@ -78,6 +78,19 @@ class Registry:
                               f"but it is not a subclass of {base.__name__}")
         if not cls.name:
             raise ConfigError(f"plugin {plugin!r}: {cls.__name__} has no name")
+        if kind == "exporter":
+            # the pipeline writes into ``outdir / filename``: an empty name would be the folder
+            filename = getattr(cls, "filename", None)
+            if (not isinstance(filename, str) or not filename.strip() or filename in (".", "..")
+                    or "/" in filename or "\\" in filename):
+                raise ConfigError(f"plugin {plugin!r}: exporter {cls.__name__} needs a class attribute "
+                                  f"filename, the name of the file it writes in the output folder "
+                                  f"(e.g. filename = \"{cls.name}.txt\"), got {filename!r}")
+            default = getattr(cls, "default", None)
+            if not isinstance(default, bool):
+                raise ConfigError(f"plugin {plugin!r}: exporter {cls.__name__} has default = {default!r}; "
+                                  f"it must be True (written when no formats are chosen) or False "
+                                  f"(only when asked for, e.g. --export {cls.name})")
         old = self._stages[kind].get(cls.name)
         if old is not None and old.cls is not cls:
             raise ConfigError(f"{kind} stage {cls.name!r} is registered twice: by "
@@ -107,7 +120,9 @@ class Registry:
         try:
             return self._stages[kind][name]
         except KeyError:
-            avail = ", ".join(self.names(kind)) or "none"
+            # repair and template also take the pipeline's own choices "auto" and "none"
+            words = ["auto", "none"] if kind in ("repair", "template") else []
+            avail = ", ".join(words + self.names(kind)) or "none"
             raise ConfigError(f"unknown {kind} stage {name!r}; available: {avail}") from None
 
     def vertex_detector(self) -> str:

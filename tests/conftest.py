@@ -32,7 +32,13 @@ def _manifest() -> dict:
     return rows
 
 
+#: the fox ships with the project (examples/fox): its row holds without ../shared/data too
+FOX_ROW = {"kind": "quadruped", "faces": 576, "closed": True, "skeleton": True, "head": 148,
+           "path": EXAMPLE_MESH, "truth": EXAMPLE_MESH.parent / "fox_artist_skeleton.json"}
+
 MANIFEST = _manifest()
+if "fox" not in MANIFEST or not MANIFEST["fox"]["path"].exists():
+    MANIFEST["fox"] = FOX_ROW
 CLOSED = sorted(n for n, r in MANIFEST.items() if r["closed"])
 ALL = sorted(MANIFEST)
 WITH_SKELETON = sorted(n for n, r in MANIFEST.items() if r["skeleton"])

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import EXAMPLE_MESH, ROOT
+from skelframe.outputs import RECORD
 from skelframe.cli import main
 
 FOX = str(EXAMPLE_MESH)
@@ -184,7 +185,7 @@ def test_failed_run_keeps_an_earlier_good_output(tmp_path, capfd):
     before = (out / "skeleton.json").read_bytes()
     code, o, e = run_main(capfd, ["run", FOX, "--head", "148", "-o", out, "--endpoints", "12;12"])
     assert code == 2 and len(e.splitlines()) == 1
-    assert sorted(p.name for p in out.iterdir()) == ["skeleton.json"]   # no .skelframe-* staging
+    assert sorted(p.name for p in out.iterdir() if p.name != RECORD) == ["skeleton.json"]   # no staging left
     assert (out / "skeleton.json").read_bytes() == before
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from conftest import EXAMPLE_MESH
+from skelframe.outputs import RECORD
 from skelframe.cli import main
 
 
@@ -38,7 +39,7 @@ def test_run_writes_skeleton_json(tmp_path, capsys):
     assert set(doc["timings"]) >= {"endpoints", "field", "graph", "embedder", "total", "load"}
     assert doc["config"]["graph"]["name"] == "reeb" and "sigma" in doc["config"]["graph"]
     assert "wrote" in stdout and str(out / "skeleton.json") in stdout
-    assert [p.name for p in out.iterdir()] == ["skeleton.json"]   # only what was asked for
+    assert [p.name for p in out.iterdir() if p.name != RECORD] == ["skeleton.json"]   # only what was asked for
 
 
 def test_config_that_ran_repeats_the_run_bit_for_bit(tmp_path, capsys):

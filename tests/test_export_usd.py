@@ -16,6 +16,7 @@ from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, UsdValidation
 
 from _builders import chain_skeleton, fox_skeleton, run_result
 from conftest import icosphere
+from skelframe.outputs import RECORD
 from skelframe.artifacts import Mesh, Rig, Skeleton
 from skelframe.errors import ConfigError, StageError
 from skelframe_plugins.lib import axes, binding
@@ -330,7 +331,10 @@ def test_pipeline_export_is_all_or_nothing(tmp_path, fox_result, monkeypatch):
     from skelframe_plugins.exporters import bvh as export_bvh
 
     # only export() is exercised, so build the pipeline without the other stages
+    from skelframe.registry import get_registry
+
     pipe = object.__new__(Pipeline)
+    pipe.registry = get_registry()
     pipe._exporters = {"usd": UsdExporter(), "bvh": export_bvh.BvhExporter()}
 
     def dies(*args, **kwargs):
@@ -344,4 +348,4 @@ def test_pipeline_export_is_all_or_nothing(tmp_path, fox_result, monkeypatch):
     monkeypatch.undo()
     files = pipe.export(fox_result, out)
     assert sorted(p.name for p in files) == ["skeleton.bvh", "skeleton.usda"]
-    assert sorted(p.name for p in out.iterdir()) == ["skeleton.bvh", "skeleton.usda"]
+    assert sorted(p.name for p in out.iterdir() if p.name != RECORD) == ["skeleton.bvh", "skeleton.usda"]

@@ -14,6 +14,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from conftest import EXAMPLE_MESH, icosphere
+from skelframe.outputs import RECORD
 from skelframe.artifacts import Mesh
 from skelframe.cli import main
 from skelframe.errors import SkelframeError
@@ -223,7 +224,7 @@ def test_damaged_files_through_the_cli(tmp_path_factory, capfd, case, head):
     assert code in (0, 2), (code, e)
     if code == 0:
         check_skeleton_json(out / "skeleton.json")
-        assert sorted(p.name for p in out.iterdir()) == ["skeleton.json"]
+        assert sorted(p.name for p in out.iterdir() if p.name != RECORD) == ["skeleton.json"]
     else:
         lines = e.splitlines()
         assert len(lines) == 1 and lines[0].startswith("error: "), e
@@ -251,7 +252,10 @@ def bumpy_spheres(draw):
     return v, tip, k, dirs.round(3).tolist(), [round(h, 3) for h in heights]
 
 
-@settings(max_examples=40, **SETTINGS)
+# most random direction triples put two bumps too close and are filtered out (cheaply, before
+# any mesh is made); hypothesis's filter health check can trip on that depending on the draws
+@settings(max_examples=40, **{**SETTINGS, "suppress_health_check":
+                              SETTINGS["suppress_health_check"] + [HealthCheck.filter_too_much]})
 @given(case=bumpy_spheres())
 def test_bumpy_spheres_give_a_skeleton(tmp_path_factory, case):
     v, head, k, dirs, heights = case

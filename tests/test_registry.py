@@ -1,5 +1,6 @@
 """The stage registry: discovery through entry points, blocking, errors, listing."""
 import types
+from pathlib import Path
 
 import pytest
 
@@ -97,3 +98,76 @@ def test_in_process_module_is_listed_with_its_origin():
     assert info.plugin == "my_plugin"
     assert info.source == "registered in-process"
     assert info.params == {"value": 1.0}
+
+
+def _exporter_registry(cls, plugin="studio_export"):
+    """A registry of one in-process plugin module that registers ``cls`` as an exporter."""
+    import pluggy
+
+    from skelframe import hookspecs
+    from skelframe.registry import ENTRY_POINT_GROUP
+
+    mod = types.ModuleType(plugin)
+
+    @hookimpl
+    def register_exporters(register):
+        register(cls)
+
+    mod.register_exporters = register_exporters
+    pm = pluggy.PluginManager(ENTRY_POINT_GROUP)
+    pm.add_hookspecs(hookspecs)
+    pm.register(mod, name=plugin)
+    return Registry(pm)
+
+
+def _exporter_class(**attrs):
+    from skelframe.stages import Exporter
+
+    def write(self, result, path):
+        Path(path).write_text("x\n")
+
+    return type("CsvOut", (Exporter,), {"__doc__": "A test exporter.", "name": "csv-test",
+                                        "write": write, **attrs})
+
+
+@pytest.mark.parametrize("attrs", [{}, {"filename": ""}, {"filename": "  "}, {"filename": None},
+                                   {"filename": "."}, {"filename": "out/joints.csv"}],
+                         ids=["missing", "empty", "blank", "none", "dot", "a-path"])
+def test_an_exporter_without_a_file_name_is_refused_at_registration(attrs):
+    with pytest.raises(ConfigError) as exc:
+        _exporter_registry(_exporter_class(default=False, **attrs))
+    msg = str(exc.value)
+    assert "\n" not in msg
+    assert "plugin 'studio_export'" in msg and "exporter CsvOut" in msg and "filename" in msg
+
+
+@pytest.mark.parametrize("default", ["yes", 1, None, 0.0])
+def test_an_exporter_whose_default_is_not_a_bool_is_refused_at_registration(default):
+    with pytest.raises(ConfigError) as exc:
+        _exporter_registry(_exporter_class(filename="joints.csv", default=default))
+    msg = str(exc.value)
+    assert "\n" not in msg
+    assert "plugin 'studio_export'" in msg and "exporter CsvOut" in msg and f"default = {default!r}" in msg
+
+
+def test_an_exporter_with_a_filename_registers_and_the_pipeline_writes_it(tmp_path):
+    from skelframe import load_mesh
+    from skelframe.pipeline import Pipeline
+
+    cls = _exporter_class(filename="joints.csv")          # default: False, from Exporter
+    assert _exporter_registry(cls).info("exporter", "csv-test").cls is cls
+    mod = types.ModuleType("studio_export")
+
+    @hookimpl
+    def register_exporters(register):
+        register(cls)
+
+    mod.register_exporters = register_exporters
+    reg = Registry()
+    reg.add_module(mod, name="studio_export")
+    pipe = Pipeline({"template": {"name": "none"}, "export": {"formats": ["csv-test"]}}, registry=reg)
+    assert "csv-test" not in Pipeline(registry=reg).export_formats     # not a default format
+    mesh = load_mesh(Path(__file__).resolve().parents[1] / "examples" / "fox" / "fox.ply")
+    files = pipe.export(pipe.run(mesh, 148), tmp_path / "out")
+    assert files == [tmp_path / "out" / "joints.csv"]
+    assert files[0].read_text() == "x\n"

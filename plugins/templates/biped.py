@@ -129,6 +129,8 @@ class BipedTemplate(Template):
         body = analyse_graph(mesh, field, graph, RunContext.ensure(context).store(graph))
         ev = detection_evidence(body)
         if "dot_hips" not in ev:
+            ev["why"] = (f"needs two girdles (pairs of like limbs) on the symmetry axis, found "
+                         f"{ev['girdles']}")
             return 0.0, ev
         return 1.0 - min(ev["dot_hips"], ev["dot_shoulders"]), ev
 

@@ -16,7 +16,7 @@ from skelframe.stages import Template
 
 from skelframe_plugins.toolkit.anatomy import SkeletonBuilder, detection_evidence, limb_line, sample_path
 from skelframe_plugins.toolkit.body_graph import analyse_graph
-from skelframe_plugins.toolkit.params import is_int, is_number
+from skelframe_plugins.toolkit.params import is_int
 
 
 def radial_class(body):
@@ -56,6 +56,10 @@ class RadialTemplate(Template):
         rc = radial_class(body)
         ev["radial_class"] = len(rc[1]) if rc else 0
         # more than two like limbs around one node, and not a biped/quadruped's two girdles
+        if not rc:
+            ev["why"] = "needs a symmetry class of more than two like branches around one node"
+        elif ev.get("girdles", 0) >= 2:
+            ev["why"] = f"{ev['girdles']} girdles on the axis: a biped or a quadruped"
         return (1.0 if rc and ev.get("girdles", 0) < 2 else 0.0), ev
 
     def run(self, mesh, field, graph, skeleton, context=None):

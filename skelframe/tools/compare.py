@@ -831,6 +831,11 @@ def _base_config(args) -> dict:
     return config
 
 
+def _plural(n: int, word: str) -> str:
+    """``1 variant``, ``2 variants``."""
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
 def _command_line(args) -> str:
     import shlex
 
@@ -859,7 +864,7 @@ def run_from_args(args) -> int:
     variants = plan_variants(base, fields, args.vary, registry)  # bad input fails here
     truth = read_skeleton(args.truth) if args.truth else None
     out = Path(args.out)
-    ensure_writable_dir(out)
+    ensure_writable_dir(out, create=False)    # made when the work starts, after the checks
     t0 = time.perf_counter()
     mesh = load_mesh(args.mesh)
     load_s = time.perf_counter() - t0
@@ -869,12 +874,12 @@ def run_from_args(args) -> int:
         base = merge(base, {"endpoints": {"name": registry.vertex_detector(), "vertices": verts}})
     progress = Progress()
     progress.say(f"{mesh.path}: {mesh.n_vertices} vertices, {mesh.n_faces} faces; head {head}; "
-                 f"{len(variants)} variants")
+                 f"{_plural(len(variants), 'variant')}")
     result = compare(mesh, head, out, variants, base, truth=truth, truth_path=args.truth,
                      registry=registry, progress=progress, load_seconds=load_s,
                      command=_command_line(args))
     failed = [oc for oc in result.outcomes if not oc.ok]
-    print(f"compared {len(result.outcomes)} variants"
+    print(f"compared {_plural(len(result.outcomes), 'variant')}"
           + (f" ({len(failed)} failed: {', '.join(oc.variant.name for oc in failed)})" if failed else ""))
     print(f"report: {out / 'report.html'}")
     print(f"summary: {out / 'summary.png'}")
