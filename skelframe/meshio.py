@@ -55,6 +55,8 @@ def load_mesh(path: str | Path) -> Mesh:
     """
     p = Path(path)
     ext = p.suffix.lower()
+    if p.is_dir():
+        raise MeshError(f"{p}: is a directory, not a mesh file")
     if ext not in SUPPORTED_EXTENSIONS:
         raise MeshError(f"{p}: unknown mesh extension {ext or '(none)'!r}; "
                         f"supported: {' '.join(SUPPORTED_EXTENSIONS)}")

@@ -399,7 +399,7 @@ def _make_bad(tmp_path, case):
         return tmp_path / "nope.ply", "no such file"
     if case == "directory":
         (tmp_path / "dir.ply").mkdir()
-        return tmp_path / "dir.ply", "not a file"
+        return tmp_path / "dir.ply", "is a directory"
     if case == "fifo":
         os.mkfifo(tmp_path / "fifo.ply")
         return tmp_path / "fifo.ply", "not a file"

@@ -62,3 +62,11 @@ def test_auto_template_says_why_it_chose_none(tmp_path, capsys):
     for name in ("biped", "quadruped", "radial"):
         assert f"{name} (" in decision["reason"]
     assert "girdles" in decision["reason"]
+
+
+def test_a_directory_given_as_the_mesh_says_so(tmp_path, capsys):
+    d = tmp_path / "meshes.ply"               # even with a mesh extension
+    d.mkdir()
+    for path in (tmp_path, d):
+        assert main(["run", str(path), "--head", "1", "-o", str(tmp_path / "o")]) == 2
+        assert "is a directory" in capsys.readouterr().err
