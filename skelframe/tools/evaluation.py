@@ -34,6 +34,7 @@ import numpy as np
 from ..artifacts import Mesh, Skeleton
 from skelframe_plugins.lib.distances import point_segment_distances
 from ..errors import SkelframeError
+from .vocabulary import limb_of, side_of
 
 __all__ = [
     "evaluate", "evaluate_files", "format_report", "read_skeleton", "clean_skeleton",
@@ -424,45 +425,6 @@ def joint_prf(pred: np.ndarray, truth: np.ndarray, tol: float) -> tuple[float, f
 # ---------------------------------------------------------------------------------------
 # anatomy: limbs from labels or names
 # ---------------------------------------------------------------------------------------
-_GIRDLE = {"shoulder", "clavicle", "scapula", "collar", "collarbone", "hip", "hips", "pelvis",
-           "root", "spine", "chest", "neck", "head", "tail", "torso", "body"}
-_FRONT = {"arm", "upperarm", "forearm", "lowerarm", "hand", "elbow", "wrist", "humerus",
-          "radius", "ulna", "finger", "fingers", "thumb", "palm", "front", "fore", "foreleg"}
-_HIND = {"leg", "upleg", "upperleg", "lowerleg", "thigh", "shin", "calf", "knee", "foot", "feet",
-         "ankle", "toe", "toes", "femur", "tibia", "fibula", "hind", "rear", "heel"}
-_LEFT = {"l", "left", "lf", "lft"}
-_RIGHT = {"r", "right", "rt", "rgt"}
-
-
-def _tokens(s: str) -> list[str]:
-    """``b_RightUpperArm_06`` -> ``['b', 'right', 'upper', 'arm', '06']``."""
-    s = re.sub(r"([a-z])([A-Z])", r"\1_\2", s)
-    s = re.sub(r"([A-Za-z])(\d)|(\d)([A-Za-z])", lambda m: "_".join(g for g in m.groups() if g), s)
-    return [t for t in re.split(r"[^a-z0-9]+", s.lower()) if t]
-
-
-def _limb_of(s: str) -> str | None:
-    t = set(_tokens(s))
-    t |= {a + b for a, b in zip(_tokens(s), _tokens(s)[1:])}  # "upper", "arm" -> "upperarm"
-    if t & _GIRDLE:
-        return None
-    if t & _FRONT:
-        return "front"
-    if t & _HIND:
-        return "hind"
-    return None
-
-
-def side_of(s: str) -> str | None:
-    """``"l"``, ``"r"`` or ``None`` from a label or joint name (``thigh_l``, ``b_LeftLeg01``)."""
-    t = set(_tokens(s))
-    if t & _LEFT and not t & _RIGHT:
-        return "l"
-    if t & _RIGHT and not t & _LEFT:
-        return "r"
-    return None
-
-
 def limb_groups(sk: Skeleton) -> dict | None:
     """The front and hind limb chains of a skeleton, from its labels or else its names.
 
@@ -481,7 +443,7 @@ def limb_groups(sk: Skeleton) -> dict | None:
         (joint ids), or ``None`` when one of the two groups is empty with both sources.
     """
     for source, strings in (("labels", sk.labels), ("names", sk.names)):
-        groups = np.array([_limb_of(s) if s else None for s in strings], dtype=object)
+        groups = np.array([limb_of(s) if s else None for s in strings], dtype=object)
         out = {"source": source}
         for g in ("front", "hind"):
             member = groups == g

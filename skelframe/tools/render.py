@@ -69,6 +69,7 @@ from ..atomic import atomic_path
 from . import raster
 from .raster import raster_mesh
 from .sheet import Sheet, font, line_height
+from .vocabulary import is_trunk, side_of, tokens
 
 __all__ = ["render_skeleton", "render_field", "render_skeletons_compare", "view_frames",
            "decimate", "joint_groups", "raster_mesh", "VIEWS", "GROUP_COLOURS", "COLOURMAPS"]
@@ -76,7 +77,6 @@ __all__ = ["render_skeleton", "render_field", "render_skeletons_compare", "view_
 VIEWS = ("front", "side", "top")
 #: colour of each joint group (:func:`joint_groups`)
 GROUP_COLOURS = {"trunk": "#f2a81d", "left": "#2f7de1", "right": "#e0433a", "other": "#43b05c"}
-_TRUNK = {"head", "neck", "spine", "chest", "hips", "hip", "pelvis", "tail", "root", "torso", "jaw"}
 _EDGE = "#1a1a1a"
 _VIEW_TITLE = "#333333"
 _TEXT = "#111111"
@@ -145,11 +145,9 @@ def _axis_vector(up) -> np.ndarray:
 
 
 def _head_point(skeletons) -> np.ndarray | None:
-    from .evaluation import _tokens
-
     for sk in skeletons:
         for strings in (sk.labels, sk.names):
-            hits = [i for i, s in enumerate(strings) if s and "head" in _tokens(s)]
+            hits = [i for i, s in enumerate(strings) if s and "head" in tokens(s)]
             if hits:
                 return sk.joints[hits[0]]
     return None
@@ -180,7 +178,7 @@ def _horizontal(d: np.ndarray, u: np.ndarray) -> np.ndarray | None:
 
 def _facing_from_skeleton(mesh: Mesh, sk: Skeleton, u: np.ndarray):
     """(facing (3,) or None, signed: bool) from limb sides, hips->shoulders or the feet."""
-    from .evaluation import limb_groups, side_of
+    from .evaluation import limb_groups
 
     limbs = limb_groups(sk)
     if limbs is not None:
@@ -305,8 +303,6 @@ def joint_groups(sk: Skeleton) -> list[str]:
     From the label when there is one, else the name: a side token (``_l``, ``Left`` ...)
     gives left or right; head, neck, spine, hips, pelvis, tail, root give trunk.
     """
-    from .evaluation import _tokens, side_of
-
     out = []
     for lab, name in zip(sk.labels, sk.names):
         s = lab or name
@@ -315,7 +311,7 @@ def joint_groups(sk: Skeleton) -> list[str]:
             side = side_of(name)
         if side is not None:
             out.append("left" if side == "l" else "right")
-        elif set(_tokens(s)) & _TRUNK:
+        elif is_trunk(s):
             out.append("trunk")
         else:
             out.append("other")
