@@ -10,7 +10,8 @@ import pytest
 from conftest import CLOSED, icosphere
 from skelframe.artifacts import Mesh
 from skelframe.errors import ConfigError, StageError
-from skelframe_plugins.endpoints.auto import AutoEndpoints, max_persistence
+from skelframe_plugins.endpoints.auto import AutoEndpoints
+from skelframe_plugins.lib.persistence import max_persistence
 from skelframe_plugins.endpoints.manual import ManualEndpoints
 from skelframe_plugins.lib.extrema import is_strict_max, is_strict_min
 from skelframe_plugins.fields.harmonic import HarmonicField
