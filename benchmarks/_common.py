@@ -9,7 +9,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("SKELFRAME_SHARED_DATA", ROOT.parent / "shared" / "data"))
 #: head vertices from ../shared/data/MANIFEST.md
-HEADS = {"fox": 148, "flamingo": 191, "rignet_2982": 483, "spot": 1487, "homer": 3026,
+HEADS = {"fox": 148, "flamingo": 118, "rignet_2982": 483, "spot": 1487, "homer": 3026,
          "horse": 11141, "tosca_gorilla": 12771, "brainstem": 16783}
 
 

@@ -1,6 +1,7 @@
 """Regenerate the pictures in docs/img from the dev meshes (../shared/data) and the fox.
 
-    .venv/bin/python scripts/doc_pictures.py
+    .venv/bin/python scripts/doc_pictures.py               # every mesh
+    .venv/bin/python scripts/doc_pictures.py flamingo      # only the meshes named
 
 For every closed dev mesh: the raw embedding (``--endpoints auto --template none``) as
 docs/img/raw_<name>.png, and the anatomy template's skeleton as docs/img/rig_<name>.png;
@@ -9,6 +10,7 @@ the endpoints and critical-point counts. Pictures are renders, the meshes are no
 """
 from __future__ import annotations
 
+import argparse
 import os
 import re
 import sys
@@ -29,6 +31,9 @@ def manifest():
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description="Regenerate docs/img from the dev meshes.")
+    ap.add_argument("names", nargs="*", help="draw only these meshes (MANIFEST names or 'octopus'); default: all")
+    args = ap.parse_args()
     sys.path.insert(0, str(ROOT / "tests"))
     from _meshes import octopus
     from skelframe.artifacts import Mesh
@@ -38,11 +43,16 @@ def main() -> None:
 
     IMG.mkdir(parents=True, exist_ok=True)
     size = (1200, 640)
-    print("| mesh | kind | endpoints | critical points before → after filtering (min/max/saddle, loops) | joints (raw) | template | joints |")
-    print("|---|---|---|---|---|---|---|")
     cases = [(n, k, c, h, None) for n, k, c, h in manifest()]
     v, f, head = octopus()
     cases.append(("octopus", "synthetic, radial", True, head, Mesh(v, f)))
+    if args.names:
+        unknown = set(args.names) - {c[0] for c in cases}
+        if unknown:
+            ap.error(f"unknown mesh: {', '.join(sorted(unknown))}")
+        cases = [c for c in cases if c[0] in args.names]
+    print("| mesh | kind | endpoints | critical points before → after filtering (min/max/saddle, loops) | joints (raw) | template | joints |")
+    print("|---|---|---|---|---|---|---|")
     for name, kind, closed, head, mesh in cases:
         mesh = mesh or load_mesh(SHARED / "meshes" / f"{name}.ply")
         raw = Pipeline({"template": {"name": "none"}, "export": {"formats": ["json"]}}).run(mesh, head)
