@@ -330,3 +330,26 @@ def test_scalar_field_refuses_an_order_its_values_contradict():
         ScalarField(np.array([0.0, 1.0, 2.0]), rank=np.array([0, 2, 1]))
     with pytest.raises(ValueError, match="permutation"):
         ScalarField(np.array([0.0, 1.0, 2.0]), rank=np.array([0, 0, 1]))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_merged_reorder_is_the_full_sort(seed):
+    # the repair re-ranks by merging the moved vertices into the unmoved ones' order; it must
+    # give exactly the (value, id) sort, ties with unmoved values included
+    from skelframe_plugins.lib import extrema_repair as er
+    from skelframe_plugins.lib.extrema import sos_rank
+
+    rng = np.random.default_rng(seed)
+    n = 500
+    rank0 = rng.permutation(n)
+    order0 = np.empty(n, dtype=np.int64)
+    order0[rank0] = np.arange(n)
+    h = rank0.astype(np.float64)
+    moved = rng.random(n) < (0.02, 0.2, 0.5, 0.9, 0.01, 0.3)[seed]
+    k = int(moved.sum())
+    # new values: some between ranks, some exactly on an unmoved vertex's rank, some tied
+    new = rng.integers(-2, n + 2, size=k).astype(float) + rng.choice([0.0, 0.5, 0.25], size=k)
+    h[moved] = new
+    rank, order = er._reorder(order0, h, moved)
+    np.testing.assert_array_equal(rank, sos_rank(h))
+    np.testing.assert_array_equal(order, np.argsort(rank))

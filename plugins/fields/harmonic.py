@@ -81,6 +81,8 @@ def harmonic_field(mesh, fixed: np.ndarray, values: np.ndarray, laplacian_kind: 
             "solve_reused": reused}
     if repair:
         f, rank, rep = remove_free_extrema(mesh.adjacency, f, fixed)
+        if rank is None:               # nothing moved: the (value, id) order, sorted fast
+            rank = sos_rank(f)
         info["repair"] = rep
     else:
         rank = sos_rank(f)

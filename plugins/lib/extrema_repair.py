@@ -14,7 +14,7 @@ from scipy.sparse.csgraph import breadth_first_order, connected_components
 
 from skelframe.errors import StageError
 from skelframe.uniq import unique_ints
-from skelframe_plugins.lib.extrema import free_extrema, sos_rank
+from skelframe_plugins.lib.extrema import free_extrema, is_strict_max, is_strict_min, sos_rank
 
 __all__ = ["remove_free_extrema"]
 
@@ -278,9 +278,10 @@ def remove_free_extrema(adjacency: sp.spmatrix, values: np.ndarray, constrained:
     g : (n,) float64
         Repaired values, equal to ``values`` on ``constrained`` and on every vertex the
         repair did not move; non-decreasing along ``rank``.
-    rank : (n,) int64
+    rank : (n,) int64 or None
         The repaired order (a permutation of ``0 .. n-1``): in it, no free vertex is a
-        local extremum. Where ``g`` ties, ``rank`` says which vertex comes first.
+        local extremum. Where ``g`` ties, ``rank`` says which vertex comes first. None when
+        nothing needed a repair: the order is then the ``(value, id)`` order of ``g``.
     report : dict
         ``extrema_before`` (free minima / maxima of the input), ``filled`` / ``carved``
         (vertices moved by each pass), ``regions`` (stuck regions reordered), ``touched``
@@ -313,31 +314,38 @@ def remove_free_extrema(adjacency: sp.spmatrix, values: np.ndarray, constrained:
     f = np.asarray(values, dtype=np.float64)
     n = len(f)
     seeds = unique_ints(np.asarray(constrained, dtype=np.int64).reshape(-1))
-    rank = sos_rank(f)
-    f_mins, f_maxs = free_extrema(A, f, seeds, rank=rank)
+    # (value, id) comparisons without a sort: the usual answer is "nothing to repair"
+    f_mins, f_maxs = free_extrema(A, f, seeds)
     before = {"minima": int(len(f_mins)), "maxima": int(len(f_maxs))}
     filled = carved = regions = 0
     g = f.copy()
+    rank = None
     span = float(f.max() - f.min()) if n else 0.0
     if len(f_mins) or len(f_maxs):
+        rank = sos_rank(f)
+        order = _inverse(rank)
         h = rank.astype(np.float64)                 # exact integers: a gap of 1 between any two
         filled, r1 = _st_pass(A, h, seeds, True, float(n), extrema=f_mins)
         moved = h != rank
         if filled:
-            rank = sos_rank(h)                       # integers again: room for the carve
+            # integers again, so the carve has room; only the moved vertices change places
+            rank, order = _reorder(order, h, moved)
             h = rank.astype(np.float64)
-            f_maxs = free_extrema(A, h, seeds, rank=rank)[1]
+            f_maxs = _extrema_near(A, rank, seeds, f_maxs, np.flatnonzero(moved), is_strict_max)
         h_fill = h.copy()
         carved, r2 = _st_pass(A, h, seeds, False, float(n), extrema=f_maxs)
-        moved |= h != h_fill
+        moved_carve = h != h_fill
         if carved:
-            rank = sos_rank(h)
+            rank, order = _reorder(order, h, moved_carve)
+        moved |= moved_carve
         regions = r1 + r2
-        mins, maxs = free_extrema(A, h, seeds, rank=rank)
+        near = np.flatnonzero(moved)
+        mins = _extrema_near(A, rank, seeds, f_mins, near, is_strict_min)
+        maxs = _extrema_near(A, rank, seeds, f_maxs, near, is_strict_max)
         if len(mins) or len(maxs):
             raise StageError(f"harmonic: {len(mins)} free minima and {len(maxs)} free maxima remain "
                              f"after the repair (please report this mesh)")
-        g = _values_along(f, rank, moved)
+        g = _values_along(f, rank, order, moved)
     diff = np.abs(g - f)
     report = {
         "extrema_before": before,
@@ -350,32 +358,72 @@ def remove_free_extrema(adjacency: sp.spmatrix, values: np.ndarray, constrained:
     return g, rank, report
 
 
-def _values_along(f: np.ndarray, rank: np.ndarray, moved: np.ndarray) -> np.ndarray:
-    """Values for the new order ``rank``: ``f`` where not ``moved``, else spread evenly between
-    the unmoved vertices just before and after in the order (non-decreasing along it).
+def _inverse(rank: np.ndarray) -> np.ndarray:
+    order = np.empty(len(rank), dtype=np.int64)
+    order[rank] = np.arange(len(rank))
+    return order
+
+
+def _reorder(order: np.ndarray, h: np.ndarray, moved: np.ndarray):
+    """The ``(h, id)`` order and rank when only the ``moved`` vertices changed value.
+
+    The others keep their relative order (their values did not change), so the new order
+    is theirs with the moved vertices merged in: O(n) array passes and a sort of the moved
+    few, instead of a sort of all n. Gives exactly ``sos_rank(h)`` (the tests compare them).
+    Requires the unmoved vertices' values to be distinct (they are ranks).
+    """
+    n = len(order)
+    keep = order[~moved[order]]                       # unmoved, in order: h strictly increasing
+    mv = np.flatnonzero(moved)
+    mv = mv[np.lexsort((mv, h[mv]))]                  # moved, by (value, id)
+    hk = h[keep]
+    pos = np.searchsorted(hk, h[mv], side="left")
+    # a moved value equal to an unmoved one goes after it when its id is larger
+    tie = pos < len(keep)
+    tie[tie] = (hk[pos[tie]] == h[mv[tie]]) & (keep[pos[tie]] < mv[tie])
+    pos[tie] += 1
+    new_order = np.insert(keep, pos, mv)
+    rank = np.empty(n, dtype=np.int64)
+    rank[new_order] = np.arange(n)
+    return rank, new_order
+
+
+def _extrema_near(A, rank, seeds, old, near, test) -> np.ndarray:
+    """Free extrema (``test``: :func:`is_strict_min` / :func:`is_strict_max`) of ``rank``,
+    given ``old``, the free extrema before the vertices ``near`` changed: whether a vertex
+    is an extremum depends on it and its neighbours alone, so only those are looked at."""
+    if len(near) == 0:
+        return np.sort(np.asarray(old, dtype=np.int64))
+    around = unique_ints(np.concatenate([near, A[near].indices.astype(np.int64)]))
+    around = around[~np.isin(around, seeds)]
+    old = np.asarray(old, dtype=np.int64)
+    kept = old[~np.isin(old, around)]
+    found = around[test(A, None, around, rank=rank)] if len(around) else around
+    return np.sort(np.concatenate([kept, found]))
+
+
+def _values_along(f: np.ndarray, rank: np.ndarray, order: np.ndarray, moved: np.ndarray) -> np.ndarray:
+    """Values for the new order: ``f`` where not ``moved``, else spread evenly between the
+    unmoved vertices just before and after in the order (non-decreasing along it).
 
     The unmoved vertices keep their relative order through the repair, so their values are
     already non-decreasing along ``rank``; IEEE rounding is monotone, so the interpolation
-    keeps that, and the clip keeps rounding inside the bracket.
+    keeps that, and the clip keeps rounding inside the bracket. Only the moved vertices are
+    looked at (a search among the unmoved positions), not all n.
     """
     n = len(f)
-    order = np.empty(n, dtype=np.int64)
-    order[rank] = np.arange(n)
-    fo = f[order]
-    mo = moved[order]
-    pos = np.arange(n)
-    keep = np.flatnonzero(~mo)
-    if len(keep) == 0:
-        return f.copy()
-    # nearest unmoved position before / after each position (itself when unmoved)
-    prev = np.maximum.accumulate(np.where(~mo, pos, -1))
-    nxt = np.minimum.accumulate(np.where(~mo, pos, n)[::-1])[::-1]
-    lo_pos = np.where(prev >= 0, prev, nxt)
-    hi_pos = np.where(nxt < n, nxt, prev)
-    lo, hi = fo[lo_pos], fo[hi_pos]
+    g = f.copy()
+    mv = np.flatnonzero(moved)
+    if len(mv) == 0 or len(mv) == n:
+        return g
+    unmoved_pos = np.flatnonzero(~moved[order])       # positions of unmoved vertices, sorted
+    pos = rank[mv]
+    j = np.searchsorted(unmoved_pos, pos)             # first unmoved position after each
+    lo_pos = np.where(j > 0, unmoved_pos[np.maximum(j - 1, 0)], -1)
+    hi_pos = np.where(j < len(unmoved_pos), unmoved_pos[np.minimum(j, len(unmoved_pos) - 1)], n)
+    lo_pos, hi_pos = np.where(lo_pos >= 0, lo_pos, hi_pos), np.where(hi_pos < n, hi_pos, lo_pos)
+    lo, hi = f[order[lo_pos]], f[order[hi_pos]]
     width = (hi_pos - lo_pos).astype(np.float64)
-    t = np.divide(pos - lo_pos, width, out=np.zeros(n), where=width > 0)
-    go = np.where(mo, np.clip(lo + (hi - lo) * t, lo, hi), fo)
-    g = np.empty(n, dtype=np.float64)
-    g[order] = go
+    t = np.divide(pos - lo_pos, width, out=np.zeros(len(mv)), where=width > 0)
+    g[mv] = np.clip(lo + (hi - lo) * t, lo, hi)
     return g
