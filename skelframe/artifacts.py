@@ -405,11 +405,39 @@ class Rig:
     mesh : Mesh
         The mesh the weights refer to (the original input, even if a repaired proxy was
         used to build the skeleton).
-    weights : (n, j) scipy.sparse.csr_matrix, optional
-        Skin weights, rows summing to 1. ``None`` until a skinning stage exists; exporters
-        then bind each vertex rigidly to its nearest bone.
+    weights : (n, j) scipy.sparse.csr_matrix float64, optional
+        Skin weights made by a skinning stage: row ``i`` holds the joints that move vertex
+        ``i`` (column = joint index of ``skeleton``) and how much, summing to 1; stored as a
+        canonical CSR matrix (column indices sorted in every row). ``None`` when no skinning
+        ran: exporters then bind each vertex rigidly to its nearest bone
+        (:mod:`skelframe_plugins.lib.binding`).
+    method : str
+        The skinning stage that made the weights (``""`` without weights).
+    params : dict
+        That stage's parameters, as ``get_params()`` returns them.
+    info : dict
+        Evidence (vertices bound rigidly, influences used ...), JSON-serialisable.
     """
 
     skeleton: Skeleton
     mesh: Mesh
     weights: Any = None
+    method: str = ""
+    params: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.weights is None:
+            return
+        import scipy.sparse as sp
+
+        if not sp.issparse(self.weights):
+            raise ValueError(f"weights must be a scipy.sparse matrix, got {type(self.weights).__name__}")
+        w = sp.csr_matrix(self.weights, dtype=np.float64)
+        shape = (self.mesh.n_vertices, self.skeleton.n_joints)
+        if w.shape != shape:
+            raise ValueError(f"weights must have shape {shape} (vertices, joints), got {w.shape}")
+        if not w.has_canonical_format:
+            w = w.copy()
+            w.sum_duplicates()
+        object.__setattr__(self, "weights", w)

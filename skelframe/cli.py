@@ -85,6 +85,32 @@ def _build_parser(formats: str | None = None) -> argparse.ArgumentParser:
                    help="TOML/JSON config every variant starts from")
     c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value for every variant (repeatable)")
+
+    b = sub.add_parser("batch", help="rig many meshes (a folder, a glob or a manifest) on "
+                                     "worker processes: OUTDIR/<asset>/, results.csv, index.html")
+    b.add_argument("inputs", metavar="INPUTS",
+                   help="a folder (every mesh in it, recursively), a glob, a mesh, or a manifest "
+                        "(.csv or .jsonl rows: path, head, optional template, endpoints, set)")
+    b.add_argument("-o", "--out", required=True, metavar="OUTDIR", help="output folder")
+    b.add_argument("--heads", default=None, metavar="FILE",
+                   help="JSON or CSV mapping file names to heads (a vertex index or x,y,z)")
+    b.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes at once (default: the number of cores)")
+    b.add_argument("--config", default=None, metavar="FILE", help="TOML/JSON config for every asset")
+    b.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value for every asset (repeatable)")
+    b.add_argument("--timeout", type=float, default=600.0, metavar="S",
+                   help="kill an asset's worker after S seconds, recorded as timeout "
+                        "(default 600; 0: no limit)")
+    b.add_argument("--retries", type=int, default=0, metavar="N",
+                   help="run an asset again up to N times when its worker crashed or hit an "
+                        "internal error (input errors and timeouts are not retried)")
+    b.add_argument("--resume", action="store_true",
+                   help="skip assets whose outputs were made from the same input and config")
+    b.add_argument("--fail-fast", action="store_true", help="stop at the first failed asset")
+    b.add_argument("--quiet", action="store_true", help="print only the final summary")
+    b.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on a Dask cluster, e.g. tcp://host:8786 (pip install \"skelframe[dask]\")")
     return p
 
 
@@ -117,7 +143,7 @@ def _cmd_run(args) -> int:
     ensure_writable_dir(out, create=False)   # made only when the outputs are ready
     check_outdir(out, pipe.output_names(), args.force)      # before any work, too
 
-    progress = Progress(total=7)   # six stages, then the export
+    progress = Progress(total=8)   # seven stages, then the export
     t0 = time.perf_counter()
     mesh = load_mesh(args.mesh)
     load_s = time.perf_counter() - t0
@@ -221,7 +247,9 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help()
             return 2
         cmd = {"run": _cmd_run, "plugins": _cmd_plugins, "eval": _cmd_eval,
-               "compare": _cmd_compare}[args.command]
+               "compare": _cmd_compare,
+               "batch": lambda a: __import__("skelframe.tools.batch", fromlist=["_"]).run_from_args(a)
+               }[args.command]
         return cmd(args)
     except SkelframeError as exc:
         if os.environ.get("SKELFRAME_DEBUG"):

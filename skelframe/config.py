@@ -26,7 +26,7 @@ from .errors import ConfigError
 __all__ = ["DEFAULT_CONFIG", "STAGE_TABLES", "load_config", "apply_overrides", "merge", "parse_value"]
 
 #: the stage kinds a pipeline runs, in order, with the table that configures each
-STAGE_TABLES = ("repair", "endpoints", "field", "graph", "embedder", "template")
+STAGE_TABLES = ("repair", "endpoints", "field", "graph", "embedder", "template", "skinning")
 
 DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
     "repair": {"name": "auto"},
@@ -35,6 +35,7 @@ DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
     "graph": {"name": "reeb"},
     "embedder": {"name": "contour-centres"},
     "template": {"name": "auto"},
+    "skinning": {"name": "rigid"},
     "export": {"formats": "default"},
 }
 

@@ -41,5 +41,10 @@ def register_templates(register):
 
 
 @hookspec
+def register_skinning_stages(register):
+    """Register skinning stages (:class:`skelframe.stages.Skinner`)."""
+
+
+@hookspec
 def register_exporters(register):
     """Register exporters (:class:`skelframe.stages.Exporter`)."""

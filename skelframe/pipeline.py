@@ -1,7 +1,7 @@
 """The pipeline: stages run in order, each timed, the exact config recorded.
 
     mesh ─repair─▶ Mesh ─endpoints─▶ Endpoints ─field─▶ ScalarField ─graph─▶ ContourGraph
-         ─embedder─▶ Skeleton ─template─▶ Skeleton ─▶ Rig ─exporters─▶ files
+         ─embedder─▶ Skeleton ─template─▶ Skeleton ─skinning─▶ Rig ─exporters─▶ files
 """
 from __future__ import annotations
 
@@ -50,6 +50,10 @@ class RunResult:
         Seconds per stage kind, plus ``load`` (if the pipeline read the file) and ``total``.
     info : dict
         Per-stage reports (repair, template decision, graph counts ...).
+    rig : Rig
+        ``skeleton`` bound to ``mesh``: with the skinning stage's ``weights`` (``(n, j)``
+        sparse), or without weights (``weights is None``, exporters then bind each vertex
+        rigidly) when no skinning ran (``skinning.name = "none"``, or a result built by hand).
     """
 
     mesh: Mesh
@@ -62,10 +66,11 @@ class RunResult:
     config: dict
     timings: dict
     info: dict = field(default_factory=dict)
+    rig: Rig | None = None
 
-    @property
-    def rig(self) -> Rig:
-        return Rig(self.skeleton, self.mesh)
+    def __post_init__(self) -> None:
+        if self.rig is None:
+            self.rig = Rig(self.skeleton, self.mesh)
 
 
 class Pipeline:
@@ -107,7 +112,8 @@ class Pipeline:
                 # [template] name = "auto" plus optional [template.biped] ... sub-tables
                 self._stages[kind] = name
                 self._candidates = self._template_candidates(table)
-            elif name in ("auto", "none") and kind in ("repair", "template"):
+            elif (name in ("auto", "none") and kind in ("repair", "template")) or (
+                    name == "none" and kind == "skinning"):
                 if table:
                     raise ConfigError(f"config: [{kind}] name = {name!r} takes no parameters, got {', '.join(table)}")
                 self._stages[kind] = name
@@ -155,7 +161,7 @@ class Pipeline:
                                  f"pass a vertex id, or resolve a point first with "
                                  f"skelframe.picking.resolve_vertex(mesh, \"x,y,z\")") from None
         progress = progress or Progress(enabled=False)
-        progress.total = progress.total or 6
+        progress.total = progress.total or 7
         check_mesh(mesh)   # the CLI's reader checks too; code calling the API gets the same errors
         if not 0 <= int(head) < mesh.n_vertices:
             raise SkelframeError(f"head vertex {head} is out of range (the mesh has {mesh.n_vertices} vertices)")
@@ -176,7 +182,7 @@ class Pipeline:
         # one context per run: the derived data the stages share lives and dies with it
         context = RunContext(stages=self._stages)
         try:
-            skel, work, endpoints, fld, graph, raw = self._run_stages(
+            skel, work, endpoints, fld, graph, raw, rig = self._run_stages(
                 mesh, int(head), context, timed, progress, ran, info)
         finally:
             context.close()
@@ -186,7 +192,7 @@ class Pipeline:
                          **{fmt: exp.get_params() for fmt, exp in self._exporters.items() if exp.get_params()}}
         timings["total"] = round(time.perf_counter() - t_start + load_seconds, 6)
         return RunResult(mesh=mesh, work_mesh=work, endpoints=endpoints, field=fld, graph=graph,
-                         raw_skeleton=raw, skeleton=skel, config=ran, timings=timings, info=info)
+                         raw_skeleton=raw, skeleton=skel, config=ran, timings=timings, info=info, rig=rig)
 
     def _run_stages(self, mesh: Mesh, head: int, context: RunContext, timed, progress, ran, info):
         """The stages of :meth:`run` in order, sharing ``context``; returns what they made."""
@@ -242,7 +248,21 @@ class Pipeline:
         else:
             skel = timed("template", f"template {tp.name}", lambda: _call(tp.run, work, fld, graph, raw, context=context))
             ran["template"] = {"name": tp.name, **tp.get_params()}
-        return skel, work, endpoints, fld, graph, raw
+
+        # skin weights bind the *input* mesh (what the exporters write) to the final skeleton
+        sk = self._stages["skinning"]
+        if sk == "none" or not isinstance(skel, Skeleton) or skel.n_joints == 0:
+            rig = Rig(skel, mesh) if isinstance(skel, Skeleton) else None
+            progress.count += 1
+            ran["skinning"] = {"name": "none"}
+        else:
+            rig = timed("skinning", f"skinning {sk.name}", lambda: _call(sk.run, mesh, skel, context=context))
+            if not isinstance(rig, Rig) or rig.mesh is not mesh or rig.skeleton is not skel:
+                raise StageError(f"skinning {sk.name}: run(mesh, skeleton) must return a Rig of that "
+                                 f"mesh and skeleton, got {type(rig).__name__}")
+            ran["skinning"] = {"name": sk.name, **sk.get_params()}
+            info["skinning"] = dict(rig.info)
+        return skel, work, endpoints, fld, graph, raw, rig
 
     def _auto_repair(self, mesh: Mesh, context: RunContext):
         """No repair for a closed connected manifold with nothing to clean; else the registered

@@ -121,7 +121,8 @@ class Registry:
             return self._stages[kind][name]
         except KeyError:
             # repair and template also take the pipeline's own choices "auto" and "none"
-            words = ["auto", "none"] if kind in ("repair", "template") else []
+            words = (["auto", "none"] if kind in ("repair", "template")
+                     else ["none"] if kind == "skinning" else [])
             avail = ", ".join(words + self.names(kind)) or "none"
             raise ConfigError(f"unknown {kind} stage {name!r}; available: {avail}") from None
 

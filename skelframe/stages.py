@@ -20,7 +20,7 @@ from .errors import ConfigError
 
 __all__ = [
     "Stage", "RepairStage", "EndpointDetector", "FieldSolver", "GraphBuilder",
-    "Embedder", "Template", "Exporter", "KINDS",
+    "Embedder", "Template", "Skinner", "Exporter", "KINDS",
 ]
 
 
@@ -201,6 +201,24 @@ class Template(Stage):
         raise NotImplementedError
 
 
+class Skinner(Stage):
+    """Binds the input mesh to the final skeleton with skin weights.
+
+    ``run(mesh, skeleton) -> Rig``: ``mesh`` is the *input* mesh (the one exporters bind,
+    ``RunResult.mesh``, even when the skeleton was computed on a repaired proxy), ``skeleton``
+    the final skeleton, in the same coordinates. The :class:`~skelframe.artifacts.Rig` holds
+    both and ``weights``, an ``(n, j)`` ``scipy.sparse.csr_matrix``: one row per vertex, one
+    column per joint, rows summing to 1, no vertex without weight. A joint whose entry of
+    ``skeleton.info["deforms"]`` (a list of ``j`` booleans, when there is one) is false gets
+    no weight.
+    """
+
+    kind = "skinning"
+
+    def run(self, mesh, skeleton):  # pragma: no cover - interface
+        raise NotImplementedError
+
+
 class Exporter(Stage):
     """Writes a run's result to a file.
 
@@ -225,6 +243,7 @@ KINDS: dict[str, type[Stage]] = {
     "graph": GraphBuilder,
     "embedder": Embedder,
     "template": Template,
+    "skinning": Skinner,
     "exporter": Exporter,
 }
 
@@ -236,5 +255,6 @@ HOOKS: dict[str, str] = {
     "graph": "register_graph_builders",
     "embedder": "register_embedders",
     "template": "register_templates",
+    "skinning": "register_skinning_stages",
     "exporter": "register_exporters",
 }

@@ -36,7 +36,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .artifacts import ContourGraph, Endpoints, Mesh, ScalarField, Skeleton
+from .artifacts import ContourGraph, Endpoints, Mesh, Rig, ScalarField, Skeleton
 from .errors import ConfigError, SkelframeError
 from .stages import Stage
 
@@ -138,7 +138,10 @@ def _fresh(art):
     mesh = copy_mesh(art.mesh)
     work = mesh if art.work_mesh is art.mesh else copy_mesh(art.work_mesh)
     graph = dataclasses.replace(art.graph, graph=art.graph.graph.copy())
-    return dataclasses.replace(art, mesh=mesh, work_mesh=work, graph=graph)
+    rig = art.rig
+    if rig is not None:
+        rig = dataclasses.replace(rig, mesh=mesh, weights=None if rig.weights is None else rig.weights.copy())
+    return dataclasses.replace(art, mesh=mesh, work_mesh=work, graph=graph, rig=rig)
 
 
 # -- building and running a stage --------------------------------------------------------
@@ -192,6 +195,8 @@ def _run(stage: Stage, art, outdir: Path):
         return stage.run(m, art.field, art.graph)
     if kind == "template":
         return stage.run(m, art.field, art.graph, art.raw_skeleton)
+    if kind == "skinning":
+        return stage.run(art.mesh, art.skeleton)      # the input mesh, the final skeleton
     if kind == "exporter":
         _expect(bool(stage.filename), "an exporter needs a class attribute filename (its default file name)")
         path = outdir / stage.filename
@@ -233,7 +238,13 @@ def _difference(a, b, where: str = "output") -> str | None:
         if a.dtype.kind == "O":
             return _difference(a.tolist(), b.tolist(), where)
         return None if a.tobytes() == b.tobytes() else f"{where}: the values differ"
-    if isinstance(a, (Mesh, Endpoints, ScalarField, ContourGraph, Skeleton)):
+    if _is_sparse(a):
+        a, b = a.tocsr(), b.tocsr()
+        if a.shape != b.shape:
+            return f"{where}: shape {a.shape} against {b.shape}"
+        return next((d for name in ("indptr", "indices", "data")
+                     if (d := _difference(getattr(a, name), getattr(b, name), f"{where}.{name}"))), None)
+    if isinstance(a, (Mesh, Endpoints, ScalarField, ContourGraph, Skeleton, Rig)):
         for f in dataclasses.fields(a):
             if f.name != "info":
                 d = _difference(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
@@ -256,6 +267,12 @@ def _difference(a, b, where: str = "output") -> str | None:
     if isinstance(a, float) and math.isnan(a) and math.isnan(b):
         return None
     return None if a == b else f"{where}: {a!r} against {b!r}"
+
+
+def _is_sparse(x) -> bool:
+    import scipy.sparse as sp
+
+    return sp.issparse(x)
 
 
 def _is_graph(g) -> bool:
@@ -377,6 +394,24 @@ def _skeleton_output(out, art):
     _expect(int(np.count_nonzero(out.parents < 0)) == 1, "a skeleton has exactly one root (parent -1)")
 
 
+def _skinning_output(out, art):
+    import scipy.sparse as sp
+
+    _expect(isinstance(out, Rig), f"run(mesh, skeleton) must return a Rig, got {type(out).__name__}")
+    _expect(out.mesh is art.mesh and out.skeleton is art.skeleton,
+            "the Rig must hold the mesh and the skeleton it was given")
+    w = out.weights
+    n, j = art.mesh.n_vertices, art.skeleton.n_joints
+    _expect(sp.issparse(w) and w.format == "csr", f"weights must be a scipy.sparse CSR matrix, got {type(w).__name__}")
+    _expect(w.shape == (n, j), f"weights have shape {w.shape}, expected ({n}, {j})")
+    _expect(w.dtype == np.float64, f"weights must be float64, got {w.dtype}")
+    _expect(bool(np.all(np.isfinite(w.data))) and (w.nnz == 0 or float(w.data.min()) >= 0),
+            "weights must be finite and non-negative")
+    rows = np.asarray(w.sum(axis=1)).ravel()
+    worst = float(rows[np.argmax(np.abs(rows - 1))]) if n else 1.0
+    _expect(abs(worst - 1) < 1e-9, f"every vertex's weights must sum to 1 (one row sums to {worst!r})")
+
+
 def _exporter_output(out, art):
     _expect(isinstance(out, bytes) and len(out) > 0, "write(result, path) wrote an empty file")
 
@@ -384,7 +419,7 @@ def _exporter_output(out, art):
 _OUTPUT_CHECKS = {
     "repair": _repair_output, "endpoints": _endpoints_output, "field": _field_output,
     "graph": _graph_output, "embedder": _skeleton_output, "template": _skeleton_output,
-    "exporter": _exporter_output,
+    "skinning": _skinning_output, "exporter": _exporter_output,
 }
 
 
@@ -457,6 +492,16 @@ def _bad_inputs(kind: str, art) -> list[tuple[str, tuple]]:
     if kind == "template":
         return [("an empty contour graph and a one-joint skeleton",
                  (m, art.field, empty_graph, Skeleton(np.zeros((1, 3)), [-1])))]
+    if kind == "skinning":
+        sk = art.skeleton
+        nan_joint = sk.joints.copy()
+        nan_joint[-1] = np.nan
+        nan_vertex = np.array(art.mesh.vertices)
+        nan_vertex[0] = np.inf
+        return [("a skeleton with a NaN joint", (art.mesh, Skeleton(nan_joint, sk.parents, sk.names))),
+                ("a mesh with an infinite vertex", (Mesh(nan_vertex, art.mesh.faces), sk)),
+                ("a deforms flag per joint of the wrong length",
+                 (art.mesh, Skeleton(sk.joints, sk.parents, sk.names, info={"deforms": [True]})))]
     return []
 
 

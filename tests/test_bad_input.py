@@ -97,7 +97,7 @@ def run_main(capfd, argv):
 
 MESH_CASES = [
     ("missing", "no such file"), ("fifo", "not a file"), ("broken-symlink", "no such file"),
-    ("directory", "not a file"), ("unknown-extension", "unknown mesh extension"),
+    ("directory", "is a directory"), ("unknown-extension", "unknown mesh extension"),
     ("not-a-mesh", "not a PLY file"), ("random-bytes-stl", "no vertices"), ("empty", "empty file"),
     ("no-faces", "no triangles"), ("nan", "NaN"), ("inf", "infinite"),
     ("index-out-of-range", "out of range"), ("truncated", "PLY"), ("huge-count", "truncated"),

@@ -289,7 +289,9 @@ def test_rigid_binding_maps_a_bone_to_its_parent_joint(monkeypatch):
     c = np.array([[0, 0, 0], [0, 1, 0], [0, 2, 0], [1, 1, 0], [2, 1, 0]], float)
     parents = np.array([-1, 0, 1, 1, 3])
     pts = np.array([[0.05, 0.5, 0], [0, 1.8, 0.05], [1.5, 1.05, 0], [2.5, 1.0, 0], [0, -1, 0]])
-    expected = [0, 1, 3, 3, 0]          # leaves (2, 4) get nothing: their bone follows the parent
+    # (0, 1.8) lies on the bone 1 -> 2 before the leaf 2: the parent 1; (2.5, 1) lies beyond the
+    # leaf 4 along the bone 3 -> 4: the leaf owns it
+    expected = [0, 1, 3, 4, 0]
     assert binding.rigid_binding(pts, c, parents).tolist() == expected
     monkeypatch.setattr(binding, "CHUNK", 2)        # chunked evaluation gives the same answer
     assert binding.rigid_binding(pts, c, parents).tolist() == expected

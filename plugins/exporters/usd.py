@@ -14,10 +14,14 @@ skeleton (Blender names bones after the last element). The original names are ke
 ``jointNames``. Bind transforms are world-space joint frames (identity rotation, translation =
 joint position); rest transforms are the same frames relative to the parent joint.
 
-Binding: without skin weights (``Rig.weights is None``, the case until a skinning stage exists)
-every vertex is bound rigidly (element size 1, weight 1) to its nearest bone, and a bone maps
-to its parent joint (see :mod:`skelframe_plugins.lib.binding`). The layer's documentation string
-and the SkelRoot's documentation say so.
+Binding: the skinning stage's weights (``result.rig.weights``, an ``(n, j)`` sparse matrix) are
+written as ``primvars:skel:jointIndices`` / ``jointWeights`` with vertex interpolation and
+``elementSize`` = the most influences any vertex has; each vertex's influences are sorted by
+weight (largest first, ties by joint index), padded with joint 0 and weight 0, and normalised
+to sum to 1 (UsdSkel does not normalise on read). Without weights (``skinning.name = "none"``,
+or a result built by hand) every vertex is bound rigidly (element size 1, weight 1) to its
+nearest bone's parent joint, or to the leaf joint beyond it (:mod:`skelframe_plugins.lib.binding`).
+The layer's documentation string and the SkelRoot's documentation say which binding it is.
 
 Coordinates: by default the file keeps the mesh's own coordinates and units, so reading it
 back gives the positions of ``skeleton.json``. ``scale`` multiplies every coordinate and
@@ -49,8 +53,8 @@ __all__ = ["UsdExporter", "joint_tokens", "joint_frames", "build_stage"]
 FORMATS = ("usda", "usdc")
 
 BINDING_NOTE = ("Rigid binding: each mesh vertex is bound with weight 1 to the joint at the head "
-                "(parent end) of its nearest bone (point-segment distance); smooth skin weights "
-                "are not computed yet.")
+                "(parent end) of its nearest bone (point-segment distance), or to the leaf joint "
+                "beyond it; no skinning stage ran.")
 
 
 # -- pure helpers (numpy only) -----------------------------------------------------------
@@ -109,24 +113,39 @@ def joint_frames(joints: np.ndarray, parents: np.ndarray) -> tuple[np.ndarray, n
 
 
 def _influences(rig, points_count: int, joints, parents, points):
-    """(indices (n, k) int32, weights (n, k) float32, k, how) from the rig's weights or rigidly."""
+    """(indices (n, k) int32, weights (n, k) float32, k, how) from the rig's weights or rigidly.
+
+    Each row lists its vertex's joints by decreasing weight (ties: lower joint index first),
+    padded with joint 0 and weight 0, weights normalised to sum to 1.
+    """
     w = getattr(rig, "weights", None)
     if w is None:
         idx = rigid_binding(points, joints, parents).astype(np.int32)
         return idx[:, None], np.ones((points_count, 1), np.float32), 1, "rigid_nearest_bone"
     import scipy.sparse as sp
 
-    w = sp.csr_matrix(w)
+    w = sp.csr_matrix(w, dtype=np.float64, copy=True)
     if w.shape != (points_count, len(joints)):
         raise StageError(f"skin weights must have shape ({points_count}, {len(joints)}), got {w.shape}")
-    k = max(1, int(np.diff(w.indptr).max(initial=0)))
+    w.sum_duplicates()
+    w.eliminate_zeros()
+    if w.nnz and (not np.all(np.isfinite(w.data)) or w.data.min() < 0):
+        raise StageError("skin weights must be finite and non-negative")
+    counts = np.diff(w.indptr)
+    total = np.asarray(w.sum(axis=1)).ravel()
+    if points_count and not np.all(total > 0):
+        bad = int(np.nonzero(~(total > 0))[0][0])
+        raise StageError(f"skin weights: vertex {bad} has no weight (every vertex needs one)")
+    k = max(1, int(counts.max(initial=0)))
+    rows = np.repeat(np.arange(points_count), counts)
+    # within each row: the largest weight first, ties by joint index (rows stay grouped)
+    o = np.lexsort((w.indices, -w.data, rows))
+    slot = np.arange(w.nnz) - w.indptr[rows]
     idx = np.zeros((points_count, k), np.int32)
-    wt = np.zeros((points_count, k), np.float32)
-    for r in range(points_count):
-        s, e = w.indptr[r], w.indptr[r + 1]
-        idx[r, :e - s] = w.indices[s:e]
-        wt[r, :e - s] = w.data[s:e]
-    return idx, wt, k, "skin_weights"
+    wt = np.zeros((points_count, k), np.float64)
+    idx[rows, slot] = w.indices[o]
+    wt[rows, slot] = w.data[o] / total[rows]
+    return idx, wt.astype(np.float32), k, "skin_weights"
 
 
 def _identifier(name: str) -> str:
@@ -199,8 +218,10 @@ def build_stage(result, *, up_axis: str = "Y", source_up_axis: str = "Y",
     binding.CreateJointWeightsPrimvar(False, k).Set(Vt.FloatArray.FromNumpy(wt.reshape(-1)))
     binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
 
+    method = str(getattr(rig, "method", "") or "") if how == "skin_weights" else ""
     note = BINDING_NOTE if how == "rigid_nearest_bone" else (
-        f"Smooth skin weights from the rig, up to {k} influences per vertex.")
+        f"Skin weights from the skinning stage {method or '(unnamed)'!r}, up to {k} influence"
+        f"{'s' if k > 1 else ''} per vertex.")
     coords = coordinate_record(scale, source_up_axis, up_axis, meters_per_unit)
     where = "in the mesh's own coordinates and units" if coords["coordinates"] == "mesh" else (
         f"converted: {coords['axis_mapping']}, scaled by {coords['scale']!r}")
@@ -211,13 +232,14 @@ def build_stage(result, *, up_axis: str = "Y", source_up_axis: str = "Y",
     layer.customLayerData = {"skelframe": {
         "version": __version__, "binding": how, "influences": int(k),
         "bone_to_joint": "parent" if how == "rigid_nearest_bone" else "weights",
+        **({"skinning": method} if method else {}),
         "joints": int(sk.n_joints), "template": str(sk.template), **coords,
     }}
     return stage
 
 
 class UsdExporter(Exporter):
-    """skeleton.usda: UsdSkel skeleton with the input mesh rigidly bound (Blender, usdview)."""
+    """skeleton.usda: UsdSkel skeleton with the input mesh bound by its skin weights (Blender, usdview)."""
 
     name = "usd"
     filename = "skeleton.usda"

@@ -1,8 +1,8 @@
 """Rigid nearest-bone binding: every vertex follows exactly one joint (pure numpy).
 
-This is the stand-in the exporters use until a skinning stage produces smooth weights
-(``Rig.weights``). A *bone* is the segment from a joint to one of its children; each vertex
-is bound to the bone at the smallest point–segment distance.
+What the ``rigid`` skinning stage computes, and what the exporters fall back to when no
+skinning ran (``Rig.weights is None``). A *bone* is the segment from a joint to one of its
+children; each vertex is bound to the bone at the smallest point–segment distance.
 
 Which joint a bone maps to
 --------------------------
@@ -10,10 +10,15 @@ A bone ``(parent, child)`` maps to its **parent** joint, the joint at the bone's
 linear blend skinning a joint's transform rotates geometry about the joint's own position,
 so the segment from the shoulder to the elbow must follow the shoulder joint: bound to the
 elbow it would swing about the elbow. This is Blender's convention too (a bone is named
-after, and pivots about, its head). Consequences: a leaf joint never receives vertices (the
-tip of a finger follows the last bone, i.e. the leaf's parent), and a joint with several
-children collects the vertices of all its outgoing bones. A skeleton with a single joint binds
-every vertex to it.
+after, and pivots about, its head). A joint with several children collects the vertices of
+all its outgoing bones. A skeleton with a single joint binds every vertex to it.
+
+**Leaf joints own what lies beyond them**: a vertex whose nearest bone ends at a leaf joint
+(head, hand, toe, tail tip) and whose projection on that bone's line lies past the leaf
+(parameter ``t > 1`` from parent to leaf) follows the leaf, so the head follows ``head`` and
+not the neck; the rest of that last bone still follows its parent. (Before this rule a leaf
+joint never received a vertex.) The rules are :mod:`skelframe_plugins.lib.skin_weights`'s
+:class:`~skelframe_plugins.lib.skin_weights.BoneTable`, shared with the bone heat weights.
 
 Ties (equal distances, e.g. zero-length bones that share a position) go to the lowest bone
 index in :attr:`skelframe.artifacts.Skeleton.bones` order, so the result is deterministic.
@@ -23,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from skelframe_plugins.lib.distances import point_segment_distances
+from skelframe_plugins.lib.skin_weights import BoneTable, rigid_joint
 
 __all__ = ["point_segment_distances", "nearest_bone", "rigid_binding"]
 
@@ -61,8 +67,10 @@ def nearest_bone(points: np.ndarray, joints: np.ndarray, parents: np.ndarray) ->
     return out
 
 
-def rigid_binding(points: np.ndarray, joints: np.ndarray, parents: np.ndarray) -> np.ndarray:
-    """The joint each point is rigidly bound to (nearest bone, mapped to its parent joint).
+def rigid_binding(points: np.ndarray, joints: np.ndarray, parents: np.ndarray,
+                  deforms: np.ndarray | None = None) -> np.ndarray:
+    """The joint each point is rigidly bound to (nearest bone, mapped to its parent joint, or
+    to the leaf joint beyond it).
 
     Parameters
     ----------
@@ -72,6 +80,9 @@ def rigid_binding(points: np.ndarray, joints: np.ndarray, parents: np.ndarray) -
         Joint positions ``C``.
     parents : (j,) int
         Parent indices ``P`` (-1 for a root).
+    deforms : (j,) bool, optional
+        Joints that may receive vertices (default all); see
+        :class:`~skelframe_plugins.lib.skin_weights.BoneTable`.
 
     Returns
     -------
@@ -83,8 +94,8 @@ def rigid_binding(points: np.ndarray, joints: np.ndarray, parents: np.ndarray) -
     --------
     >>> import numpy as np
     >>> C = np.array([[0, 0, 0], [0, 1, 0], [0, 2, 0]], float)
-    >>> rigid_binding(np.array([[0.1, 0.5, 0], [0, 1.9, 0.1]]), C, [-1, 0, 1]).tolist()
-    [0, 1]
+    >>> rigid_binding(np.array([[0.1, 0.5, 0], [0, 1.9, 0.1], [0, 2.5, 0]]), C, [-1, 0, 1]).tolist()
+    [0, 1, 2]
     """
     points = np.asarray(points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3:
@@ -95,7 +106,4 @@ def rigid_binding(points: np.ndarray, joints: np.ndarray, parents: np.ndarray) -
         raise ValueError(f"joints (j, 3) and parents (j,) expected, got {joints.shape} and {parents.shape}")
     if len(joints) == 0:
         raise ValueError("cannot bind to a skeleton without joints")
-    child = np.nonzero(parents >= 0)[0]
-    if len(child) == 0:
-        return np.zeros(len(points), dtype=np.int64)
-    return parents[child][nearest_bone(points, joints, parents)]
+    return rigid_joint(points, BoneTable(joints, parents, deforms))

@@ -1,0 +1,579 @@
+"""Skin weights: which joints move each vertex, and how much (numpy, scipy, open3d's ray caster).
+
+Not a stage: the numerical core of the skinning stages ``rigid`` and ``heat``
+(``skelframe_plugins.skinning``). Everything here works on arrays: vertex positions, the
+skeleton's joints ``C (j, 3)`` and parents ``P (j,)``, a Laplacian, and returns weights as an
+``(n, j)`` array or ``scipy.sparse.csr_matrix`` whose rows sum to 1.
+
+Conventions
+-----------
+*Bones.* Every skeleton edge ``P[c] -> c`` is a bone, the segment from the parent joint to
+the child joint (:attr:`skelframe.artifacts.Skeleton.bones` order: ascending child index).
+
+*A bone's weight goes to its parent joint*, the joint at the head of the bone: in linear blend
+skinning a joint's transform rotates geometry about the joint's own position, so the segment
+from the shoulder to the elbow follows the shoulder (UsdSkel and glTF weight joints, not
+bones; Blender names a bone after its head joint too).
+
+*A leaf joint owns what lies beyond it.* A vertex whose nearest bone ends at a leaf joint
+(head, hand, toe, tail tip) and whose projection on that bone's line lies past the leaf
+(parameter ``t > 1`` along parent -> leaf) follows the leaf: the head follows ``head``, not the
+neck. Without this rule leaf joints would never move a vertex.
+
+*Joints that do not deform.* A ``deforms`` mask (j,) bool (game rigs carry a floor root or
+control joints that must get no weight) removes joints from the weights: a bone whose parent
+does not deform gives its weight to its child when the child deforms, and is dropped when
+neither does; a leaf that does not deform leaves what lies beyond it to its bone.
+
+*Ties* (equal distances, e.g. the zero-length bones of a joint duplicated to branch) go to
+the lowest bone index, so every result is deterministic.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from skelframe.errors import StageError
+from skelframe_plugins.lib.distances import point_segment_distances
+
+__all__ = ["BoneTable", "bone_table", "deforming_joints", "nearest_bones", "rigid_joint", "one_hot", "barycentric_mass",
+           "segment_visibility", "nearest_visible_bones", "adopt_orphans", "heat_weights", "limit_influences",
+           "check_skinning_inputs", "CHUNK"]
+
+#: points per block in the distance computations, so memory stays ``O(CHUNK * bones)``
+CHUNK = 32768
+
+
+class BoneTable:
+    """The bones of a skeleton and the joint each bone's weight goes to.
+
+    Parameters
+    ----------
+    joints : (j, 3) float
+        Joint positions ``C``.
+    parents : (j,) int
+        Parent indices ``P`` (-1 for a root), parents before children.
+    deforms : (j,) bool, optional
+        Which joints may receive weight; default all.
+
+    Attributes
+    ----------
+    a, b : (k, 3) float64
+        Start (parent end) and end (child end) of every kept bone.
+    bone : (k, 2) int64
+        ``(parent, child)`` joint indices of every kept bone, ascending child index.
+    owner : (k,) int64
+        The joint a kept bone's weight goes to (its parent, or its child when the parent does
+        not deform).
+    tip : (k,) int64
+        The joint that owns what lies beyond the bone's child end: the child if it is a
+        deforming leaf of positive bone length, else ``owner``.
+    n_joints : int
+    deforms : (j,) bool
+    """
+
+    def __init__(self, joints, parents, deforms=None):
+        C = np.asarray(joints, dtype=np.float64)
+        P = np.asarray(parents, dtype=np.int64)
+        j = len(C)
+        d = np.ones(j, dtype=bool) if deforms is None else np.asarray(deforms, dtype=bool).reshape(-1)
+        if d.shape != (j,):
+            raise ValueError(f"deforms must have shape ({j},), got {d.shape}")
+        child = np.nonzero(P >= 0)[0]
+        par = P[child]
+        owner = np.where(d[par], par, np.where(d[child], child, -1))
+        keep = owner >= 0
+        child, par, owner = child[keep], par[keep], owner[keep]
+        has_child = np.zeros(j, dtype=bool)
+        has_child[P[P >= 0]] = True
+        length = np.linalg.norm(C[child] - C[par], axis=1)
+        leaf = ~has_child[child] & d[child] & (length > 0) & (owner != child)
+        self.n_joints = j
+        self.deforms = d
+        self.joints = C
+        self.bone = np.stack([par, child], axis=1) if len(child) else np.zeros((0, 2), np.int64)
+        self.a, self.b = C[par], C[child]
+        self.owner = owner.astype(np.int64)
+        self.tip = np.where(leaf, child, owner).astype(np.int64)
+
+    @property
+    def n_bones(self) -> int:
+        return int(len(self.owner))
+
+
+def bone_table(joints, parents, deforms=None) -> BoneTable:
+    """:class:`BoneTable` of a skeleton (see there for the parameters)."""
+    return BoneTable(joints, parents, deforms)
+
+
+def deforming_joints(skeleton) -> np.ndarray | None:
+    """(j,) bool from ``skeleton.info["deforms"]`` (a list of booleans), or None: every joint
+    deforms. Check it first with :func:`check_skinning_inputs`."""
+    d = skeleton.info.get("deforms") if isinstance(skeleton.info, dict) else None
+    return None if d is None else np.asarray(d, dtype=bool)
+
+
+def _segment_params(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n,) parameter of each point's projection on the line of its own segment ``a[i] -> b[i]``,
+    unclamped (0 for a zero-length segment)."""
+    ab = b - a
+    len2 = np.einsum("ij,ij->i", ab, ab)
+    t = np.einsum("ij,ij->i", points - a, ab)
+    return np.divide(t, len2, out=np.zeros_like(t), where=len2 > 0)
+
+
+def _distances(points: np.ndarray, table: BoneTable) -> np.ndarray:
+    return point_segment_distances(points, table.a, table.b)
+
+
+def _target_joint(points: np.ndarray, table: BoneTable, bone: np.ndarray) -> np.ndarray:
+    """(n,) the joint that bone ``bone[i]`` gives point ``i`` to: its owner, or the leaf beyond it."""
+    t = _segment_params(points, table.a[bone], table.b[bone])
+    return np.where(t > 1.0, table.tip[bone], table.owner[bone])
+
+
+def nearest_bones(points: np.ndarray, table: BoneTable) -> np.ndarray:
+    """(n,) int64 index of each point's nearest kept bone (ties: the lowest index)."""
+    points = np.asarray(points, dtype=np.float64)
+    out = np.zeros(len(points), dtype=np.int64)
+    if table.n_bones == 0:
+        return out
+    for s in range(0, len(points), CHUNK):
+        out[s:s + CHUNK] = np.argmin(_distances(points[s:s + CHUNK], table), axis=1)
+    return out
+
+
+def rigid_joint(points: np.ndarray, table: BoneTable) -> np.ndarray:
+    """The one joint each point follows: its nearest bone's joint, or the leaf beyond it.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    table : BoneTable
+
+    Returns
+    -------
+    (n,) int64
+        Joint indices. A skeleton without a usable bone (one joint, or no deforming bone)
+        binds each point to its nearest deforming joint (ties: the lowest index).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    if table.n_bones == 0:
+        ids = np.nonzero(table.deforms)[0]
+        if len(ids) == 0:
+            raise StageError("skinning: no joint of the skeleton deforms (every 'deforms' flag is false)")
+        out = np.empty(len(points), dtype=np.int64)
+        for s in range(0, len(points), CHUNK):
+            d = np.linalg.norm(points[s:s + CHUNK, None, :] - table.joints[ids][None], axis=2)
+            out[s:s + CHUNK] = ids[np.argmin(d, axis=1)]
+        return out
+    return _target_joint(points, table, nearest_bones(points, table))
+
+
+def one_hot(joint: np.ndarray, n_joints: int) -> sp.csr_matrix:
+    """(n, j) CSR matrix with a single 1 per row, at ``joint[i]``."""
+    joint = np.asarray(joint, dtype=np.int64)
+    n = len(joint)
+    return sp.csr_matrix((np.ones(n), joint, np.arange(n + 1)), shape=(n, n_joints))
+
+
+def barycentric_mass(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(n,) float64 lumped mass: a third of the area of every triangle around each vertex."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    return np.bincount(f.reshape(-1), weights=np.repeat(area / 3.0, 3), minlength=len(v))
+
+
+def segment_visibility(vertices: np.ndarray, faces: np.ndarray, parts: np.ndarray | None = None,
+                       extent: np.ndarray | None = None, offset: float | None = None):
+    """A test of which segments the mesh does not block, with open3d's ray caster (Embree).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    parts : (n,) int, optional
+        A part label per vertex (``Mesh.components``): a segment from vertex ``i`` is then
+        blocked only by the triangles of ``i``'s own part. Default: by every triangle.
+    extent : (2, 3) float, optional
+        A box holding every segment end (the mesh's and the skeleton's bounding box); needed
+        with ``parts``, default the mesh's bounding box.
+    offset : float, optional
+        How far from its start a segment begins to count (its start is a vertex *on* the
+        mesh, which every ray from it would hit at once); default ``1e-4`` of the box's
+        largest side.
+
+    Returns
+    -------
+    callable ``visible(i (q,) int, x (q, 3)) -> (q,) bool``
+        True where no triangle crosses the segment from vertex ``i[k]`` (less ``offset``) to
+        the point ``x[k]``; segments shorter than ``2 * offset`` count as visible.
+
+    Notes
+    -----
+    With ``parts``, one scene still holds every triangle: each part is moved to its own cell
+    of a grid whose cells are three times the box (the rays of a part are moved with it), so
+    no ray can reach another part. The cells stay within ``3 * ceil(parts ** (1/3))`` boxes,
+    so float32 rounding (1e-7 of the coordinates) stays far below ``offset``.
+    """
+    try:
+        import open3d as o3d
+    except ImportError as exc:  # fail on first use with the original error
+        raise StageError(f"skinning: the visibility test needs open3d ({exc})") from None
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    if extent is None:
+        extent = np.stack([v.min(axis=0), v.max(axis=0)]) if len(v) else np.zeros((2, 3))
+    extent = np.asarray(extent, dtype=np.float64)
+    side = float(np.max(extent[1] - extent[0]))
+    if offset is None:
+        offset = 1e-4 * side
+    shift = np.zeros((len(v), 3))
+    if parts is not None and len(v):
+        parts = np.asarray(parts, dtype=np.int64)
+        g = max(1, int(np.ceil(np.cbrt(parts.max() + 1) - 1e-9)))
+        cell = np.stack([parts % g, (parts // g) % g, parts // (g * g)], axis=1)
+        shift = cell * (3.0 * max(side, 1e-300)) - extent[0]          # each part near its cell's origin
+    scene = o3d.t.geometry.RaycastingScene()
+    if len(f):
+        scene.add_triangles(o3d.core.Tensor((v + shift).astype(np.float32)),
+                            o3d.core.Tensor(f.astype(np.uint32)))
+
+    def visible(i: np.ndarray, x: np.ndarray) -> np.ndarray:
+        i = np.asarray(i, dtype=np.int64)
+        p = v[i]
+        d = np.asarray(x, dtype=np.float64) - p
+        length = np.linalg.norm(d, axis=1)
+        out = np.ones(len(i), dtype=bool)
+        test = np.nonzero(length > 2 * offset)[0]
+        if len(test) == 0 or len(f) == 0:
+            return out
+        u = d[test] / length[test, None]
+        origin = p[test] + shift[i[test]] + offset * u
+        # the direction is the rest of the segment, so t in [0, 1] spans it
+        rays = np.concatenate([origin, d[test] - offset * u], axis=1).astype(np.float32)
+        hit = scene.test_occlusions(o3d.core.Tensor(rays), tnear=0.0, tfar=1.0).numpy()
+        out[test] = ~hit.astype(bool)
+        return out
+
+    return visible
+
+
+def nearest_visible_bones(points: np.ndarray, table: BoneTable, visible, rel_tie: float = 1e-9):
+    """Each point's nearest bone that it can see, and the bones tied with it.
+
+    Bones are tried in order of distance (ties by index) until one is visible; then the next
+    ones are tried while their distance is within ``rel_tie`` of it (relative), and the
+    visible ones among them are tied.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    table : BoneTable
+    visible : callable ``(i (q,) int, x (q, 3)) -> (q,) bool`` (:func:`segment_visibility`):
+        whether point ``i`` sees the point ``x``
+    rel_tie : float
+
+    Returns
+    -------
+    distance : (n,) float64
+        Distance to the nearest visible bone, ``inf`` where none is visible.
+    rows, bones : (z,) int64
+        Point ``rows[k]`` sees bone ``bones[k]`` at ``distance[rows[k]]`` (every tied bone of
+        a point, ascending bone index; points that see none are absent).
+    """
+    points = np.asarray(points, dtype=np.float64)
+    n, k = len(points), table.n_bones
+    dist = np.full(n, np.inf)
+    rows_out, bones_out = [], []
+    if k == 0 or n == 0:
+        return dist, np.zeros(0, np.int64), np.zeros(0, np.int64)
+    for s in range(0, n, CHUNK):
+        pts = points[s:s + CHUNK]
+        D = _distances(pts, table)                         # (q, k)
+        order = np.argsort(D, axis=1, kind="stable")       # nearest first, ties by bone index
+        Ds = np.take_along_axis(D, order, axis=1)
+        best = np.full(len(pts), np.inf)
+        for r in range(k):
+            # still looking, or a bone tied with the one found
+            ask = np.nonzero(np.isinf(best) | (Ds[:, r] <= best * (1.0 + rel_tie)))[0]
+            if len(ask) == 0:
+                break
+            bone = order[ask, r]
+            a, b = table.a[bone], table.b[bone]
+            t = np.clip(_segment_params(pts[ask], a, b), 0.0, 1.0)
+            seen = visible(ask + s, a + t[:, None] * (b - a))
+            got = ask[seen]
+            best[got] = np.minimum(best[got], Ds[got, r])
+            rows_out.append(got + s)
+            bones_out.append(order[got, r])
+        dist[s:s + CHUNK] = best
+    rows = np.concatenate(rows_out) if rows_out else np.zeros(0, np.int64)
+    bones = np.concatenate(bones_out) if bones_out else np.zeros(0, np.int64)
+    o = np.lexsort((bones, rows))
+    return dist, rows[o].astype(np.int64), bones[o].astype(np.int64)
+
+
+def adopt_orphans(points: np.ndarray, table: BoneTable, visible, dist: np.ndarray, rows: np.ndarray,
+                  bones: np.ndarray, candidates: int = 64):
+    """Heat sources for the joints that no vertex has as its nearest visible bone.
+
+    A joint that owns a bone of positive length but is the nearest visible bone of no vertex
+    (a short spine segment between two longer ones on a coarse mesh) would get no heat, hence
+    no weight at all, and would move nothing when animated. Such a joint *adopts* one vertex:
+    among the vertices that see some bone, the one whose distance to one of the joint's bones
+    is the smallest multiple of its distance to its own nearest visible bone (ties: the lower
+    vertex, then the lower bone) and that can see that bone (the ``candidates`` best are
+    tried). That vertex is then heated by both bones, each by ``c / d²`` of its own distance.
+    A joint whose bones no vertex can see stays without weight.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    table : BoneTable
+    visible : callable (:func:`segment_visibility`)
+    dist, rows, bones : what :func:`nearest_visible_bones` returned
+    candidates : int
+
+    Returns
+    -------
+    rows, bones : (z,) int64
+        The adopted (vertex, bone) pairs, one per adopting joint, in joint order.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    extra_r, extra_b = [], []
+    if table.n_bones == 0 or len(rows) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    got = np.zeros(table.n_joints, dtype=bool)
+    got[_target_joint(points[rows], table, bones)] = True
+    length = np.linalg.norm(table.b - table.a, axis=1)
+    seen = np.nonzero(np.isfinite(dist))[0]
+    for q in np.unique(table.owner[length > 0]):
+        if got[q]:
+            continue
+        own = np.nonzero((table.owner == q) & (length > 0))[0]
+        D = point_segment_distances(points[seen], table.a[own], table.b[own])   # (s, |own|)
+        ratio = D / np.maximum(dist[seen], 1e-300)[:, None]               # (s, |own|)
+        flat = np.argsort(ratio.reshape(-1), kind="stable")[:candidates]  # vertex-major: ties by vertex
+        vi, bi = seen[flat // len(own)], own[flat % len(own)]
+        ok = _target_joint(points[vi], table, bi) == q                    # not beyond a leaf
+        vi, bi = vi[ok], bi[ok]
+        if len(vi) == 0:
+            continue
+        a, b = table.a[bi], table.b[bi]
+        t = np.clip(_segment_params(points[vi], a, b), 0.0, 1.0)
+        sees = np.nonzero(visible(vi, a + t[:, None] * (b - a)))[0]
+        if len(sees):
+            extra_r.append(vi[sees[0]])
+            extra_b.append(bi[sees[0]])
+    return np.asarray(extra_r, dtype=np.int64), np.asarray(extra_b, dtype=np.int64)
+
+
+def heat_weights(L: sp.spmatrix, mass: np.ndarray, points: np.ndarray, table: BoneTable, visible,
+                 components: tuple[int, np.ndarray], *, c: float = 1.0, solver: str = "auto",
+                 min_distance: float | None = None):
+    """Bone heat weights (Baran & Popović 2007), every connected component solved.
+
+    For every joint ``q`` that receives heat, solve ``(-Δ + H) w_q = H p_q`` on the surface:
+
+    * ``Δ = -M⁻¹ L`` is the surface Laplacian, ``L`` the (positive semi-definite) cotangent
+      stiffness matrix and ``M`` the lumped vertex areas. ``L`` alone is the *integrated*
+      operator (units of length⁰), ``H`` has units of length⁻² like Δ itself, so the two may
+      only be added once ``L`` is divided by the areas: the system is ``(M⁻¹ L + H) w = H p``.
+      Multiplied through by ``M`` it is ``(L + M H) w = M H p``, the same solution with a
+      symmetric positive definite matrix, factored once (Cholesky) for every joint. Without
+      the areas the balance between diffusion and heat would depend on the mesh's
+      resolution and units.
+    * ``H`` is diagonal, ``H_ii = k c / d_i²`` with ``d_i`` the distance from vertex ``i`` to
+      its nearest *visible* bone and ``k`` the number of bones tied at that distance, 0 when
+      it sees none; ``p_q[i] = 1/k`` for each of those bones whose weight goes to ``q``
+      (:class:`BoneTable`: the parent joint, or the leaf beyond a last bone). In general
+      every bone ``b`` that heats vertex ``i`` adds ``c / d_ib²`` to ``H_ii`` and its share
+      to ``p``: the same for exact ties, and what a vertex adopted by an otherwise unheated
+      joint gets (:func:`adopt_orphans`). ``c = 1`` is the paper's choice ("corresponding to
+      anisotropic heat diffusion", more natural than the volumetric equilibrium's 0.22).
+      Reference implementations scale their operator differently (by our reading of their
+      code, Pinocchio divides its cotangent rows by the one-ring's doubled triangle areas and
+      Blender's ``meshlaplacian`` halves Meyer's operator), so their ``c = 1`` is about this
+      function's ``c = 3`` and ``c = 2``: crisper weights than the paper's equation.
+
+    The weights of every vertex sum to 1 (the sum of the ``p_q`` is 1 wherever ``H`` is not
+    0), and lie in [0, 1] when ``L`` has no negative weight (the intrinsic Laplacian). The
+    matrix is block diagonal, one block per connected component; a component where no vertex
+    sees a bone (or has no area) has a singular block and is bound rigidly instead
+    (:func:`rigid_joint`), so no vertex is left without weight.
+
+    Parameters
+    ----------
+    L : (n, n) sparse float64
+        Cotangent stiffness matrix, positive semi-definite (``skelframe_plugins.lib.laplacian``).
+    mass : (n,) float64
+        Lumped vertex areas (:func:`barycentric_mass`).
+    points : (n, 3) float
+        Vertex positions.
+    table : BoneTable
+    visible : callable
+        :func:`segment_visibility` of the mesh.
+    components : (int, (n,) int64)
+        Connected components of the mesh (``Mesh.components``).
+    c : float
+    solver : str
+        A factoring solver of :mod:`skelframe_plugins.lib.laplacian` (``auto``: CHOLMOD when
+        cvxopt is installed, else SuperLU).
+    min_distance : float, optional
+        Distances are clamped to at least this (a vertex on a bone); default 1e-6 of the
+        bounding box.
+
+    Returns
+    -------
+    W : (n, j) float64
+        Dense weights, rows summing to 1.
+    info : dict
+        ``rigid_vertices`` (bound rigidly: their component saw no bone), ``rigid_components``,
+        ``unseen_vertices`` (see no bone, weighted by diffusion), ``solved_joints``,
+        ``adopted`` (joints heated through an adopted vertex, :func:`adopt_orphans`).
+    """
+    from skelframe_plugins.lib.laplacian import factorize
+
+    points = np.asarray(points, dtype=np.float64)
+    n, j = len(points), table.n_joints
+    W = np.zeros((n, j))
+    info = {"rigid_vertices": 0, "rigid_components": 0, "unseen_vertices": 0, "solved_joints": 0,
+            "adopted": 0}
+    if n == 0:
+        return W, info
+    if table.n_bones == 0:
+        W[np.arange(n), rigid_joint(points, table)] = 1.0
+        info["rigid_vertices"] = n
+        return W, info
+    if min_distance is None:
+        min_distance = 1e-6 * float(np.max(points.max(axis=0) - points.min(axis=0)) or 1.0)
+    dist, rows, bones = nearest_visible_bones(points, table, visible)
+    more_r, more_b = adopt_orphans(points, table, visible, dist, rows, bones)
+    info["adopted"] = int(len(more_r))
+    rows, bones = np.concatenate([rows, more_r]), np.concatenate([bones, more_b])
+    # every (vertex, bone) pair heats with c / d²: k c / d² for k bones tied at d (Baran)
+    a, b = table.a[bones], table.b[bones]
+    t = np.clip(_segment_params(points[rows], a, b), 0.0, 1.0)
+    d_pair = np.maximum(np.linalg.norm(points[rows] - (a + t[:, None] * (b - a)), axis=1), min_distance)
+    heat = c / d_pair ** 2
+    H = np.bincount(rows, weights=heat, minlength=n)
+    seen = H > 0
+    MH = np.asarray(mass, dtype=np.float64) * H
+    # which joint each pair heats (the bone's owner, or the leaf beyond it), with its share
+    target = _target_joint(points[rows], table, bones)
+    P = sp.csr_matrix((heat / H[rows], (rows, target)), shape=(n, j))
+
+    count, label = components
+    heated = np.zeros(count, dtype=bool)
+    heated[label[MH > 0]] = True
+    solve = heated[label]
+    rigid = np.nonzero(~solve)[0]
+    if len(rigid):
+        W[rigid, rigid_joint(points[rigid], table)] = 1.0
+        info["rigid_vertices"] = int(len(rigid))
+        info["rigid_components"] = int(np.count_nonzero(~heated[np.unique(label)]))
+    info["unseen_vertices"] = int(np.count_nonzero(solve & ~seen))
+    S = np.nonzero(solve)[0]
+    if len(S) == 0:
+        return W, info
+    # (-Δ + H) w = H p with -Δ = M⁻¹ L (L: cotangent stiffness, dimensionless; M: vertex areas,
+    # length²; H: length⁻²), times M: (L + M H) w = M H p, symmetric positive definite on every
+    # heated component, and invariant to the mesh's units and resolution
+    Ls = sp.csr_matrix(L)[S][:, S]
+    A = (Ls + sp.diags(MH[S])).tocsc()
+    B = sp.csr_matrix(P[S].multiply(MH[S][:, None]))
+    cols = np.unique(B.indices)                               # joints that receive heat
+    info["solved_joints"] = int(len(cols))
+    # the solver's own ordering: the field stage's nested dissection was no faster here (horse,
+    # 1M faces: the back-substitutions, one per joint, got slower than the factorisation gained)
+    factor = factorize(A, solver)
+    X = factor.solve(np.ascontiguousarray(B[:, cols].toarray()))
+    if not np.all(np.isfinite(X)):
+        raise StageError("skinning heat: the weight solve produced non-finite values (a part of "
+                         "the mesh without area?); use skinning.name = \"rigid\"")
+    np.maximum(X, 0.0, out=X)                                 # round-off below 0
+    W[np.ix_(S, cols)] = X
+    return W, info
+
+
+def limit_influences(W, max_influences: int = 4, min_weight: float = 0.0) -> sp.csr_matrix:
+    """At most ``max_influences`` joints per vertex, none below ``min_weight``, rows summing to 1.
+
+    Parameters
+    ----------
+    W : (n, j) array or sparse, non-negative
+        Every row has a positive entry.
+    max_influences : int
+        Keep this many of the largest weights per row (ties: the lower joint index).
+    min_weight : float
+        Then drop weights below this (the largest weight of a row is always kept).
+
+    Returns
+    -------
+    (n, j) scipy.sparse.csr_matrix float64
+        Canonical (sorted column indices per row), every row summing to 1.
+    """
+    W = W.toarray() if sp.issparse(W) else np.asarray(W, dtype=np.float64)
+    n, j = W.shape
+    k = max(1, min(int(max_influences), j))
+    if n == 0:
+        return sp.csr_matrix((0, j))
+    # the k largest of each row, ties by joint index: a stable sort of -W
+    top = np.argsort(-W, axis=1, kind="stable")[:, :k]
+    w = np.take_along_axis(W, top, axis=1)
+    keep = (w >= min_weight) & (w > 0)
+    keep[:, 0] = True                     # the largest weight of a row stays, whatever it is
+    w = np.where(keep, w, 0.0)
+    total = w.sum(axis=1)
+    if np.any(total <= 0) or not np.all(np.isfinite(total)):
+        bad = int(np.nonzero(~(total > 0) | ~np.isfinite(total))[0][0])
+        raise StageError(f"skinning: vertex {bad} has no positive weight")
+    w /= total[:, None]
+    # CSR with columns ascending in every row
+    o = np.argsort(np.where(keep, top, j), axis=1, kind="stable")
+    cols = np.take_along_axis(top, o, axis=1)
+    vals = np.take_along_axis(w, o, axis=1)
+    mask = np.take_along_axis(keep, o, axis=1)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(mask.sum(axis=1), out=indptr[1:])
+    out = sp.csr_matrix((vals[mask], cols[mask], indptr), shape=(n, j))
+    out.has_sorted_indices = True
+    return out
+
+
+def check_skinning_inputs(kind_name: str, mesh, skeleton) -> None:
+    """Raise a one-line StageError unless ``mesh`` and ``skeleton`` can be skinned.
+
+    Parameters
+    ----------
+    kind_name : str
+        ``skinning <name>``, the start of the message.
+    mesh : skelframe.artifacts.Mesh
+    skeleton : skelframe.artifacts.Skeleton
+    """
+    from skelframe.artifacts import Mesh, Skeleton
+
+    if not isinstance(mesh, Mesh) or not isinstance(skeleton, Skeleton):
+        raise StageError(f"{kind_name}: expected a Mesh and a Skeleton, got {type(mesh).__name__} "
+                         f"and {type(skeleton).__name__}")
+    if skeleton.n_joints == 0:
+        raise StageError(f"{kind_name}: the skeleton has no joint")
+    if not np.all(np.isfinite(skeleton.joints)):
+        bad = int(np.nonzero(~np.all(np.isfinite(skeleton.joints), axis=1))[0][0])
+        raise StageError(f"{kind_name}: joint {bad} ({skeleton.names[bad]}) has a non-finite position")
+    if not np.all(np.isfinite(mesh.vertices)):
+        bad = int(np.nonzero(~np.all(np.isfinite(mesh.vertices), axis=1))[0][0])
+        raise StageError(f"{kind_name}: vertex {bad} has a non-finite position")
+    if mesh.n_faces and (int(mesh.faces.min()) < 0 or int(mesh.faces.max()) >= mesh.n_vertices):
+        raise StageError(f"{kind_name}: a face refers to a vertex the mesh does not have "
+                         f"(it has {mesh.n_vertices})")
+    deforms = skeleton.info.get("deforms") if isinstance(skeleton.info, dict) else None
+    if deforms is not None:
+        d = np.asarray(deforms)
+        if d.shape != (skeleton.n_joints,) or d.dtype != bool:
+            raise StageError(f"{kind_name}: skeleton.info['deforms'] must be {skeleton.n_joints} "
+                             f"booleans, got {d.dtype}{d.shape}")
+        if not d.any():
+            raise StageError(f"{kind_name}: no joint of the skeleton deforms (every 'deforms' flag is false)")

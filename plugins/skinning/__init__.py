@@ -1,0 +1,2 @@
+"""Stages of kind ``skinning``: the skin weights that bind the input mesh to the final skeleton.
+"""

@@ -1,0 +1,101 @@
+"""Skinning ``heat``: bone heat weights (Baran & Popović 2007, "Automatic rigging and animation
+of 3D characters", section 4), the smooth weights Blender calls "automatic weights".
+
+Each joint's weight is the equilibrium of heat diffusing over the surface, with every vertex
+heated by its nearest *visible* bone: ``(-Δ + H) w_q = H p_q``, ``H_ii = c / d_i²`` with ``d_i``
+the distance to that bone (``skelframe_plugins.lib.skin_weights.heat_weights`` has the
+discretisation and the scaling). Weights fall off smoothly across joints, so a continuous
+surface bends instead of creasing; each part of a many-part mesh is solved on its own, and a
+part that sees no bone is bound rigidly, so no vertex is ever left without weight (Blender's
+"failed to find solution for one or more bones" cannot happen here).
+
+Conventions shared with ``rigid``: a bone's weight goes to its parent joint, a leaf joint owns
+what lies beyond it, ties go to the lowest bone index. Then at most ``max_influences`` joints
+per vertex, none below ``min_weight``, rows renormalised to 1.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+
+from skelframe import hookimpl
+from skelframe.artifacts import Rig
+from skelframe.context import RunContext
+from skelframe.stages import Skinner
+
+from skelframe_plugins.lib.laplacian import LAPLACIANS, laplacian
+from skelframe_plugins.lib.skin_weights import (BoneTable, barycentric_mass, check_skinning_inputs,
+                                                 deforming_joints, heat_weights, limit_influences,
+                                                 segment_visibility)
+
+__all__ = ["HeatSkinning", "VISIBILITY", "SOLVERS"]
+
+#: ``part``: a segment from a vertex to a bone is blocked only by the vertex's own part
+#: (connected component); ``mesh``: by any triangle of the mesh
+VISIBILITY = ("part", "mesh")
+#: the factoring solvers of skelframe_plugins.lib.laplacian (one factorisation, one
+#: back-substitution per joint)
+SOLVERS = ("auto", "cholmod", "superlu-mmd", "superlu-colamd")
+
+
+class HeatSkinning(Skinner):
+    """Smooth bone-heat weights (Baran & Popović 2007), every part solved, no vertex left out."""
+
+    name = "heat"
+
+    def __init__(self, max_influences: int = 4, min_weight: float = 0.01, c: float = 1.0,
+                 visibility: str = "part", laplacian: str = "intrinsic", solver: str = "auto"):
+        self.max_influences = max_influences
+        self.min_weight = min_weight
+        self.c = c
+        self.visibility = visibility
+        self.laplacian = laplacian
+        self.solver = solver
+
+    def validate(self):
+        m = self.max_influences
+        self._check(isinstance(m, (int, np.integer)) and not isinstance(m, bool) and m >= 1,
+                    "max_influences", "an integer of at least 1")
+        w = self.min_weight
+        self._check(isinstance(w, (int, float)) and not isinstance(w, bool) and math.isfinite(w)
+                    and 0 <= w < 0.5, "min_weight", "a number in [0, 0.5)")
+        c = self.c
+        self._check(isinstance(c, (int, float)) and not isinstance(c, bool) and math.isfinite(c) and c > 0,
+                    "c", "a positive number")
+        self._check(isinstance(self.visibility, str) and self.visibility in VISIBILITY,
+                    "visibility", " or ".join(repr(v) for v in VISIBILITY))
+        self._check(isinstance(self.laplacian, str) and self.laplacian in LAPLACIANS,
+                    "laplacian", " or ".join(repr(v) for v in LAPLACIANS))
+        self._check(isinstance(self.solver, str) and self.solver in SOLVERS,
+                    "solver", "one of " + ", ".join(SOLVERS))
+
+    def run(self, mesh, skeleton, context=None):
+        self.validate()
+        check_skinning_inputs(f"skinning {self.name}", mesh, skeleton)
+        context = RunContext.ensure(context)
+        store = context.store(mesh)
+        table = BoneTable(skeleton.joints, skeleton.parents, deforming_joints(skeleton))
+        n = mesh.n_vertices
+        if mesh.n_faces:
+            L = laplacian(mesh, self.laplacian, store)       # shared with the field stage
+        else:
+            L = sp.csr_matrix((n, n))
+        pts = mesh.vertices
+        extent = np.stack([np.minimum(pts.min(axis=0), skeleton.joints.min(axis=0)),
+                           np.maximum(pts.max(axis=0), skeleton.joints.max(axis=0))]) if n else None
+        visible = (segment_visibility(pts, mesh.faces, mesh.components[1] if self.visibility == "part" else None,
+                                      extent) if n and table.n_bones else None)
+        W, info = heat_weights(L, barycentric_mass(pts, mesh.faces), pts, table, visible, mesh.components,
+                               c=float(self.c), solver=self.solver)
+        weights = limit_influences(W, int(self.max_influences), float(self.min_weight))
+        counts = np.diff(weights.indptr)
+        info["max_influences_used"] = int(counts.max(initial=0))
+        info["joints_weighted"] = int(len(np.unique(weights.indices)))
+        return Rig(skeleton, mesh, weights, method=self.name, params=self.get_params(), info=info)
+
+
+@hookimpl
+def register_skinning_stages(register):
+    register(HeatSkinning)
