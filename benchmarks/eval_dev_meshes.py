@@ -38,7 +38,7 @@ def expected_template(kind: str) -> str:
     """The template a character of this MANIFEST.md kind should get (its first word decides:
     biped, quadruped and bird are templates' names; a fish has none yet; spiders, octopuses,
     squids and starfish are radial)."""
-    word = kind.split()[0].lower()
+    word = re.split(r"[^a-z]+", kind.lower().strip())[0]
     if word in ("biped", "quadruped", "bird"):
         return word
     if word in ("spider", "octopus", "squid", "starfish", "jellyfish"):
@@ -67,8 +67,8 @@ def main() -> None:
 
     by_kind: dict = {}
     right = total = 0
-    for name in sorted(names, key=lambda n: (rows[n]["kind"].split()[0], n)):
-        kind, head = rows[name]["kind"].split()[0], rows[name]["head"]
+    for name in sorted(names, key=lambda n: (rows[n]["kind"].lower(), n)):
+        kind, head = re.split(r"[^a-z]+", rows[name]["kind"].lower())[0], rows[name]["head"]
         want = expected_template(rows[name]["kind"])
         mesh = load_mesh(SHARED / "meshes" / f"{name}.ply")
         pipe = Pipeline({"template": {"name": a.template}, "export": {"formats": ["json"]}})
