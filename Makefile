@@ -5,9 +5,10 @@ PYTHON ?= python3.11
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 OUT    ?= out/fox
-# the development set-up includes the optional CHOLMOD solver (GPL-3, see pyproject.toml);
-# `make test EXTRAS=test` leaves it out and tests the SuperLU fallback alone
-EXTRAS ?= test,cholmod
+# the development set-up includes the optional CHOLMOD solver (GPL-3, see pyproject.toml) and
+# Dask's distributed (skelframe batch --scheduler, tested on a local cluster);
+# `make test EXTRAS=test` leaves both out and tests the SuperLU fallback alone
+EXTRAS ?= test,cholmod,dask
 
 .PHONY: demo test install bench clean
 

@@ -20,12 +20,12 @@ def _plan(tmp_path, *args) -> str:
 
 @pytest.fixture
 def venv(tmp_path):
-    """A stand-in virtualenv installed with the default extras (test,cholmod)."""
+    """A stand-in virtualenv installed with the default extras (test,cholmod,dask)."""
     v = tmp_path / "venv"
     (v / "bin").mkdir(parents=True)
     (v / "bin" / "python").write_text("#!/bin/sh\n")
     (v / "bin" / "python").chmod(0o755)
-    (v / ".installed-test-cholmod").touch()
+    (v / ".installed-test-cholmod-dask").touch()
     return v
 
 
