@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import threading
@@ -267,6 +268,9 @@ def test_nearest_point_queries_honour_ctrl_c():
     q = np.linspace(0, 1, 100_000)[:, None] * [1.0, 1.0, 1.0]
     p = np.linspace(0, 1, 40_000)[:, None] * [1.0, 1.0, 1.0] + [0.3, -0.3, 0.0]
     evaluation._nearest(p[:1], q)   # imports scipy.spatial first: the interrupt must hit the query
+    # a process started in the background by a non-interactive shell ignores SIGINT, and then
+    # interrupt_main does nothing: give it Python's own handler for the test
+    old_handler = signal.signal(signal.SIGINT, signal.default_int_handler)
     delay = 0.3
     timer = threading.Timer(delay, _thread.interrupt_main)
     start = time.perf_counter()
@@ -280,6 +284,7 @@ def test_nearest_point_queries_honour_ctrl_c():
     finally:
         timer.cancel()
         timer.join()
+        signal.signal(signal.SIGINT, old_handler)
     assert latency < 3.0, f"Ctrl-C took {latency:.1f} s to be honoured"
 
 
