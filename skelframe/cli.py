@@ -1,9 +1,11 @@
 """The ``skelframe`` command line.
 
     skelframe run MESH --head HEAD -o OUTDIR [--endpoints auto|SPEC] [--template auto|none|NAME]
-                  [--config FILE] [--set KEY=VALUE ...] [--export usd,bvh,json,png]
+                  [--config FILE] [--set KEY=VALUE ...] [--export usd,bvh,json,png] [--force]
     skelframe plugins
     skelframe eval PRED.json TRUTH.json --mesh MESH
+    skelframe compare MESH --head HEAD -o DIR [--field A,B] [--vary KEY=V1,V2] [--truth T.json]
+    skelframe batch INPUTS -o OUTDIR [--heads FILE] [--workers N] [--resume] ...
 
 Every error is one line, ``error: ...`` on stderr, with exit status 2 (set
 ``SKELFRAME_DEBUG=1`` to see the traceback instead).
