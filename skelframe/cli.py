@@ -162,6 +162,11 @@ def _cmd_run(args) -> int:
     rep = result.info.get("repair", {})
     if rep.get("summary"):
         print(f"repair ({rep.get('stage')}): {rep['summary']}")
+    left = [d for d in result.info.get("dropped_endpoints", []) if d["stage"] != "graph"]
+    if left:
+        print(f"{left[0]['stage']} left out {len(left)} of the {len(result.endpoints.vertices)} extremities "
+              f"(endpoint vertices {', '.join(str(d['vertex']) for d in left)}): no slot of it takes "
+              f"them; skeleton.json lists them under dropped_endpoints", file=sys.stderr)
     reason = result.info.get("template", {}).get("reason")
     if reason:
         print(f"template auto: {reason}; the skeleton is the plain graph embedding "

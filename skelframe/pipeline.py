@@ -18,6 +18,7 @@ from typing import Any
 from .artifacts import ContourGraph, Endpoints, Mesh, Rig, ScalarField, Skeleton
 from .config import DEFAULT_CONFIG, STAGE_TABLES, merge
 from .context import RunContext
+from .limb_audit import dropped_limbs
 from .meshio import check_mesh
 from .outputs import check_outdir, publish
 from .errors import ConfigError, SkelframeError, StageError
@@ -248,6 +249,11 @@ class Pipeline:
         else:
             skel = timed("template", f"template {tp.name}", lambda: _call(tp.run, work, fld, graph, raw, context=context))
             ran["template"] = {"name": tp.name, **tp.get_params()}
+        # no limb disappears silently: the graph's pruned endpoints and the ones the template
+        # left out, with the stage and the reason (skelframe.limb_audit)
+        info["dropped_endpoints"] = dropped_limbs(raw, skel, endpoints, work.vertices,
+                                                  graph.info.get("pruned_endpoints", ()),
+                                                  "" if tp == "none" else tp.name)
 
         # skin weights bind the *input* mesh (what the exporters write) to the final skeleton
         sk = self._stages["skinning"]

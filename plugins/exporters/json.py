@@ -43,6 +43,7 @@ def skeleton_document(result) -> dict:
         "graph": result.graph.info,
         "field": {"name": result.field.name, "info": result.field.info},
         "repair": result.info.get("repair", {}),
+        "dropped_endpoints": result.info.get("dropped_endpoints", []),
         "skeleton_info": sk.info,
     }
     if "template" in result.info:
