@@ -31,7 +31,7 @@ from skelframe import hookimpl
 from skelframe.artifacts import ScalarField
 from skelframe.context import RunContext
 from skelframe.stages import FieldSolver
-from skelframe_plugins.lib.geodesic import METHODS, geodesic_distance, heat_solver
+from skelframe_plugins.lib.geodesic import METHODS, geodesic_distance, heat_factor_seconds
 from skelframe_plugins.toolkit.fields import check_field_input, extrema_info, is_positive_number
 
 __all__ = ["GeodesicField"]
@@ -69,9 +69,7 @@ class GeodesicField(FieldSolver):
         store = RunContext.ensure(context).store(mesh)
         head, ext = check_field_input(mesh, endpoints, self.name)
         t0 = time.perf_counter()
-        factor = 0.0
-        if self.method == "heat":
-            _, factor = heat_solver(mesh, self.t_coef, store)
+        factor = heat_factor_seconds(mesh, self.method, self.t_coef, store)
         t1 = time.perf_counter()
         d = geodesic_distance(mesh, head, self.method, self.t_coef, store)
         t2 = time.perf_counter()

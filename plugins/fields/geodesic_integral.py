@@ -23,7 +23,7 @@ from skelframe.artifacts import ScalarField
 from skelframe.context import RunContext
 from skelframe.stages import FieldSolver
 from skelframe_plugins.lib.extrema import is_strict_max
-from skelframe_plugins.lib.geodesic import geodesic_distance, heat_solver
+from skelframe_plugins.lib.geodesic import geodesic_distance, heat_factor_seconds
 from skelframe_plugins.toolkit.fields import check_field_input, extrema_info, is_positive_number
 
 __all__ = ["METHODS", "vertex_areas", "farthest_point_sources", "geodesic_integral",
@@ -168,9 +168,7 @@ class GeodesicIntegralField(FieldSolver):
         store = RunContext.ensure(context).store(mesh)
         head, ext = check_field_input(mesh, endpoints, self.name)
         t0 = time.perf_counter()
-        factor = 0.0
-        if self.method == "heat":
-            _, factor = heat_solver(mesh, self.t_coef, store)
+        factor = heat_factor_seconds(mesh, self.method, self.t_coef, store)
         t1 = time.perf_counter()
         src, D = farthest_point_sources(mesh, head, self.sources, self.method, self.t_coef, store)
         t2 = time.perf_counter()

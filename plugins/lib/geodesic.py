@@ -12,7 +12,7 @@ import numpy as np
 
 from skelframe.errors import StageError
 
-__all__ = ["METHODS", "surface_distance", "check_vertex", "heat_solver", "geodesic_distance"]
+__all__ = ["METHODS", "surface_distance", "check_vertex", "heat_solver", "heat_factor_seconds", "geodesic_distance"]
 
 #: the discretisations of :func:`geodesic_distance`
 METHODS = ("heat", "fmm", "dijkstra")
@@ -96,6 +96,15 @@ def heat_solver(mesh, t_coef: float = 1.0, store: dict | None = None):
                          "method='dijkstra' or a repair stage") from None
     store[key] = solver
     return solver, time.perf_counter() - t0
+
+
+def heat_factor_seconds(mesh, method: str, t_coef: float, store: dict | None) -> float:
+    """Factor the heat solver of ``mesh`` into ``store`` now when ``method`` is ``heat``, so that
+    a field can report the factorisation apart from its queries; the seconds it took (0 for
+    the other methods, or when ``store`` already held it)."""
+    if method != "heat":
+        return 0.0
+    return heat_solver(mesh, t_coef, store)[1]
 
 
 def geodesic_distance(mesh, source: int, method: str = "heat", t_coef: float = 1.0,

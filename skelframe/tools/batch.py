@@ -231,12 +231,7 @@ def read_manifest(path: str | Path) -> list[Asset]:
         or override), naming the row.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise SkelframeError(f"cannot read manifest {p}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise SkelframeError(f"manifest {p} is not UTF-8 text") from None
+    text = _read_text(p, "manifest")
     rows: list[tuple[str, dict]] = []
     if p.suffix.lower() == ".csv":
         reader = csv.DictReader(io.StringIO(text))
@@ -309,18 +304,23 @@ def _literal(value, where: str) -> str:
     raise SkelframeError(f"{where}: set values must be numbers, strings, booleans or lists, got {value!r}")
 
 
+def _read_text(p: Path, what: str) -> str:
+    """The UTF-8 text of a manifest or heads file (a byte-order mark allowed), or one line."""
+    try:
+        return p.read_text(encoding="utf-8-sig")
+    except OSError as exc:
+        raise SkelframeError(f"cannot read {what} {p}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise SkelframeError(f"{what} {p} is not UTF-8 text") from None
+
+
 def read_heads(path: str | Path) -> dict[str, str]:
     """``--heads FILE``: file names to heads, from JSON (``{"fox.ply": 148}``, or a list of
     ``{"path": ..., "head": ...}``) or CSV (a header naming ``path``, ``file`` or ``name``,
     and ``head``). A key is matched against each asset's path relative to the input folder,
     then its file name, then its name without extension."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise SkelframeError(f"cannot read heads file {p}: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise SkelframeError(f"heads file {p} is not UTF-8 text") from None
+    text = _read_text(p, "heads file")
     pairs: list[tuple[str, object, str]] = []
     if p.suffix.lower() == ".csv":
         reader = csv.DictReader(io.StringIO(text))
