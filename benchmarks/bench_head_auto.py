@@ -15,6 +15,12 @@ manifest's point only. It *abstains* when its confidence is below the threshold
 vector is right when it is within 45 degrees of the model's true up (rotated with it), which
 for an axis-aligned model is exactly "snapping it to the nearest axis gives the true axis".
 
+*File up* is what the exporters' ``source_up_axis = "auto"`` uses: the ``head`` stage's
+choice between +Y and +Z (:func:`skelframe_plugins.lib.ground.up_axis_from_ground`, with
+the manifest's head given), scored on the rotations that bring the model's true up onto +Y
+or +Z (8 of the 24 axis-aligned ones; a file with another up axis cannot be described by
+that setting).
+
 Thresholds: the script also chooses the plausibility threshold on thickness and the
 confidence threshold on the meshes with even index in sorted order and reports them on the
 odd ones, and vice versa (``split-half``), by maximising the share right under the
@@ -38,6 +44,7 @@ from _common import SHARED, cpu_name, host_speed  # noqa: E402
 
 from skelframe.meshio import load_mesh  # noqa: E402
 from skelframe_plugins.lib import head_finder as hf  # noqa: E402
+from skelframe_plugins.lib.ground import up_axis_from_ground  # noqa: E402
 
 #: The true up of each dev model, in its file's axes. How each was established:
 #: - every glTF-sourced model (the q_* Quaternius ones, godot_mannequiny, kaykit_manny,
@@ -130,6 +137,12 @@ def choose(runs):
     return best[1], best[2]
 
 
+def _file_up(runs) -> str:
+    """The share of runs whose file up axis is right, among those where it can be scored."""
+    scored = [r["file_up_right"] for r in runs if "file_up_right" in r]
+    return f"{sum(scored) / len(scored):.0%}" if scored else "-"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rotations", type=int, default=34, help="how many of the 34 rotations (identity first)")
@@ -145,7 +158,7 @@ def main() -> None:
     print(f"{len(names)} meshes x {len(Rs)} rotations; right = within {TOLERANCE:.0%} of the largest side; "
           f"thresholds: thickness {hf.MIN_THICKNESS}, confidence {hf.MIN_CONFIDENCE}")
     runs = []
-    hdr = f"{'mesh':18s} {'kind':11s} {'n':>6s} {'right':>6s} {'strict':>6s} {'abst':>6s} {'wrong':>6s} {'up ok':>6s} {'s/call':>7s}"
+    hdr = f"{'mesh':18s} {'kind':11s} {'n':>6s} {'right':>6s} {'strict':>6s} {'abst':>6s} {'wrong':>6s} {'up ok':>6s} {'file up':>7s} {'s/call':>7s}"
     print(hdr)
     all_names = sorted(p.stem for p in (SHARED / "meshes").glob("*.ply"))
     for name in names:
@@ -173,6 +186,12 @@ def main() -> None:
                    "residual": g.plane_residual, "up_angle": ang, "up_right": ang < 45.0,
                    "up_method": g.up_method, "seconds": sec}
             run["outcome"] = decide(run, hf.MIN_THICKNESS, hf.MIN_CONFIDENCE)
+            file_up = [a for a, e in (("Y", 1), ("Z", 2)) if np.allclose(up_true, np.eye(3)[e])]
+            if file_up:
+                Vr = V @ R.T
+                t0 = time.perf_counter()
+                run["file_up_right"] = up_axis_from_ground(Vr, F, Vr[hv]).axis == file_up[0]
+                run["file_up_seconds"] = time.perf_counter() - t0
             mine.append(run)
         runs += mine
         k = len(mine)
@@ -180,13 +199,17 @@ def main() -> None:
         print(f"{name:18s} {kind[:11]:11s} {len(V):6d} {c('outcome', 'right'):6.0%} "
               f"{sum(r['strict'] and r['outcome'] == 'right' for r in mine) / k:6.0%} "
               f"{c('outcome', 'abstain'):6.0%} {c('outcome', 'wrong'):6.0%} {c('up_right'):6.0%} "
-              f"{np.median([r['seconds'] for r in mine]):7.3f}", flush=True)
+              f"{_file_up(mine):>7s} {np.median([r['seconds'] for r in mine]):7.3f}", flush=True)
     n = len(runs)
     tot = {k: sum(r["outcome"] == k for r in runs) / n for k in ("right", "abstain", "wrong")}
     strict = sum(r["strict"] and r["outcome"] == "right" for r in runs) / n
     print(f"{'overall':18s} {'':11s} {'':6s} {tot['right']:6.0%} {strict:6.0%} {tot['abstain']:6.0%} "
           f"{tot['wrong']:6.0%} {sum(r['up_right'] for r in runs) / n:6.0%} "
-          f"{np.median([r['seconds'] for r in runs]):7.3f}")
+          f"{_file_up(runs):>7s} {np.median([r['seconds'] for r in runs]):7.3f}")
+    fu = [r["file_up_seconds"] for r in runs if "file_up_seconds" in r]
+    if fu:
+        print(f"file up: {sum(r['file_up_right'] for r in runs if 'file_up_right' in r)} right of {len(fu)} "
+              f"runs; {max(fu):.3f} s per call at most")
     conf = [r for r in runs if r["outcome"] == "right"]
     if conf:
         print(f"up right where the head is right: {sum(r['up_right'] for r in conf) / len(conf):.0%}")

@@ -14,7 +14,7 @@ import numpy as np
 from .errors import MeshError
 from .uniq import edge_keys, unique_counts
 
-__all__ = ["Mesh", "Endpoints", "ScalarField", "ContourGraph", "Skeleton", "Rig"]
+__all__ = ["Mesh", "Head", "Endpoints", "ScalarField", "ContourGraph", "Skeleton", "Rig"]
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -182,6 +182,59 @@ class Mesh:
     def scale(self) -> float:
         """Largest side of the bounding box (the unit of the evaluation metrics)."""
         return float(np.max(self.bbox[1] - self.bbox[0]))
+
+
+@dataclass(frozen=True, eq=False)
+class Head:
+    """Where a character's head is and which axis of its file is up, as a head finder saw it.
+
+    Parameters
+    ----------
+    vertex : int
+        Vertex id on the head: the one found, or the one given.
+    found : bool
+        True when the finder chose ``vertex`` (``--head auto``); False when it was given.
+    confidence : float
+        How sure the finder is of ``vertex``, in [0, 1] (1 for a given head).
+    confident : bool
+        Whether ``confidence`` reaches the finder's threshold; a pipeline asked to find the
+        head stops, with ``reason``, when it does not.
+    up_axis : str
+        ``"Y"`` or ``"Z"``: the file's up axis, for the exporters' ``source_up_axis = "auto"``.
+    method : str
+        Name of the finder.
+    reason : str
+        One sentence: how the head and the up axis were found, or why the finder is unsure.
+    info : dict
+        Finder-specific evidence (runner-up candidates, up and facing vectors ...),
+        JSON-serialisable.
+    """
+
+    vertex: int
+    found: bool
+    confidence: float
+    confident: bool
+    up_axis: str
+    method: str = ""
+    reason: str = ""
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.up_axis not in ("Y", "Z"):
+            raise ValueError(f"up_axis must be 'Y' or 'Z', got {self.up_axis!r}")
+        c = float(self.confidence)
+        if not 0.0 <= c <= 1.0:
+            raise ValueError(f"confidence must be in [0, 1], got {self.confidence!r}")
+        object.__setattr__(self, "vertex", int(self.vertex))
+        object.__setattr__(self, "found", bool(self.found))
+        object.__setattr__(self, "confidence", c)
+        object.__setattr__(self, "confident", bool(self.confident))
+
+    def record(self) -> dict:
+        """JSON-ready: what ``skeleton.json`` keeps under ``head``."""
+        return {"method": self.method, "vertex": self.vertex, "found": self.found,
+                "confidence": round(self.confidence, 6), "confident": self.confident,
+                "up_axis": self.up_axis, "reason": self.reason, **self.info}
 
 
 @dataclass(frozen=True, eq=False)

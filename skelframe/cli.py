@@ -1,6 +1,6 @@
 """The ``skelframe`` command line.
 
-    skelframe run MESH --head HEAD -o OUTDIR [--endpoints auto|SPEC] [--template auto|none|NAME]
+    skelframe run MESH --head HEAD|auto -o OUTDIR [--endpoints auto|SPEC] [--template auto|none|NAME]
                   [--config FILE] [--set KEY=VALUE ...] [--export usd,bvh,json,png] [--force]
     skelframe skin MESH SKELETON -o OUTDIR [--config FILE] [--set skinning.KEY=VALUE ...]
                    [--export usd,bvh,json,png] [--force]
@@ -8,7 +8,7 @@
     skelframe eval PRED.json TRUTH.json --mesh MESH
     skelframe compare MESH --head HEAD -o DIR [--field A,B] [--vary KEY=V1,V2] [--truth T.json]
     skelframe compare MESH --head HEAD -o DIR --skinning A,B [--truth T.json [--truth-skin S.json]]
-    skelframe batch INPUTS -o OUTDIR [--heads FILE] [--workers N] [--resume] ...
+    skelframe batch INPUTS -o OUTDIR [--heads FILE] [--head auto] [--workers N] [--resume] ...
 
 Every error is one line, ``error: ...`` on stderr, with exit status 2 (set
 ``SKELFRAME_DEBUG=1`` to see the traceback instead).
@@ -41,7 +41,8 @@ def _build_parser(formats: str | None = None) -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="build a skeleton for a mesh")
     r.add_argument("mesh", metavar="MESH", help="mesh file (.obj .ply .stl .off .glb .gltf)")
     r.add_argument("--head", required=True, metavar="HEAD",
-                   help="vertex on the middle of the head: an index (123) or a point x,y,z")
+                   help="vertex on the middle of the head: an index (123), a point x,y,z, or auto "
+                        "(found from the shape; stops with an error when unsure)")
     r.add_argument("-o", "--out", required=True, metavar="OUTDIR", help="output folder")
     r.add_argument("--endpoints", default=None, metavar="auto|SPEC",
                    help="'auto' (default) or a ';'-separated list of vertex indices or points")
@@ -90,7 +91,7 @@ def _build_parser(formats: str | None = None) -> argparse.ArgumentParser:
                                        "and write an HTML report")
     c.add_argument("mesh", metavar="MESH", help="mesh file (.obj .ply .stl .off .glb .gltf)")
     c.add_argument("--head", required=True, metavar="HEAD",
-                   help="vertex on the middle of the head: an index (123) or a point x,y,z")
+                   help="vertex on the middle of the head: an index (123), a point x,y,z, or auto")
     c.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder")
     c.add_argument("--field", default=None, metavar="A,B,...",
                    help="field solvers to compare (default: every registered one, "
@@ -124,7 +125,10 @@ def _build_parser(formats: str | None = None) -> argparse.ArgumentParser:
                         "(.csv or .jsonl rows: path, head, optional template, endpoints, set)")
     b.add_argument("-o", "--out", required=True, metavar="OUTDIR", help="output folder")
     b.add_argument("--heads", default=None, metavar="FILE",
-                   help="JSON or CSV mapping file names to heads (a vertex index or x,y,z)")
+                   help="JSON or CSV mapping file names to heads (a vertex index, x,y,z or auto)")
+    b.add_argument("--head", default=None, metavar="auto", choices=["auto"],
+                   help="the head of every asset that the manifest or --heads leaves without one: "
+                        "auto (found from the shape; an asset where it is unsure fails with the reason)")
     b.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes at once (default: the number of cores)")
     b.add_argument("--config", default=None, metavar="FILE", help="TOML/JSON config for every asset")
@@ -150,7 +154,7 @@ def _cmd_run(args) -> int:
 
     from .config import apply_overrides, load_config, merge
     from .meshio import load_mesh
-    from .picking import resolve_vertex, resolve_vertices
+    from .picking import resolve_head, resolve_vertices
     from .pipeline import Pipeline, ensure_writable_dir
     from .progress import Progress
     from .outputs import check_outdir
@@ -178,13 +182,14 @@ def _cmd_run(args) -> int:
     t0 = time.perf_counter()
     mesh = load_mesh(args.mesh)
     load_s = time.perf_counter() - t0
-    head = resolve_vertex(mesh, args.head, "head")
+    head = resolve_head(mesh, args.head)
     if given:
         verts = resolve_vertices(mesh, args.endpoints)
         config = merge(pipe.config, {"endpoints": {"name": pipe.registry.vertex_detector(), "vertices": verts}})
         pipe = Pipeline(config, registry=pipe.registry)
     progress.say(f"{mesh.path}: {mesh.n_vertices} vertices, {mesh.n_faces} faces; head {head}")
     result = pipe.run(mesh, head, progress=progress, load_seconds=load_s)
+    _say_head(result.info.get("head"))
     with progress.step("export " + ",".join(pipe.export_formats)):
         files = pipe.export(result, out, force=args.force)
     sk = result.skeleton
@@ -211,6 +216,34 @@ def _cmd_run(args) -> int:
     for f in files:
         print(f"wrote {f}")
     return 0
+
+
+def _say_head(found: dict | None) -> None:
+    """One line on stderr for what the ``head`` stage found, when it ran."""
+    if not found:
+        return
+    if found.get("found"):
+        print(f"head: vertex {found['vertex']} found from the shape ({found['method']}, confidence "
+              f"{found['confidence']:.2f}); file up +{found['up_axis']}", file=sys.stderr)
+    else:
+        print(f"head: file up +{found['up_axis']} ({found['reason'].partition('; up ')[2] or found['reason']})",
+              file=sys.stderr)
+
+
+def _skin_up_axis(pipe, mesh, skel) -> dict:
+    """The ``head`` stage's record for ``skin``: the up axis, with the vertex nearest to the
+    skeleton's head joint as the head (it only breaks a tie), or the finder's own guess."""
+    import numpy as np
+
+    heads = [i for i, (n, lab) in enumerate(zip(skel.names, skel.labels))
+             if lab == "head" or n.lower().split(":")[-1] == "head"]
+    vertex = None
+    if heads:
+        vertex = int(np.argmin(np.linalg.norm(mesh.vertices - skel.joints[heads[0]], axis=1)))
+    # the stage itself, not Pipeline.find_head: an unsure head guess still gives an up axis
+    return pipe.registry.create("head", pipe.config["head"]["name"],
+                                {k: v for k, v in pipe.config["head"].items() if k != "name"}
+                                ).run(mesh, vertex).record()
 
 
 #: the config tables ``skin`` uses: a config file's other tables are ignored, --set on them refused
@@ -283,6 +316,9 @@ def _cmd_skin(args) -> int:
     config_ran = {"skinning": ran, "export": {"formats": list(pipe.export_formats),
                                               **{f: p for f, p in exporters.items() if p}}}
     timings = {"load": round(load_s, 6), "skinning": round(skin_s, 6), "total": round(load_s + skin_s, 6)}
+    if pipe.needs_up_axis():      # source_up_axis = "auto": the head stage finds the file's up axis
+        info["head"] = _skin_up_axis(pipe, mesh, skel)
+        _say_head(info["head"])
     result = RunResult(mesh=mesh, skeleton=skel, config=config_ran, timings=timings, info=info, rig=rig)
     with progress.step("export " + ",".join(pipe.export_formats)):
         files = pipe.export(result, out, force=args.force)

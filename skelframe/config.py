@@ -26,9 +26,10 @@ from .errors import ConfigError
 __all__ = ["DEFAULT_CONFIG", "STAGE_TABLES", "load_config", "apply_overrides", "merge", "parse_value"]
 
 #: the stage kinds a pipeline runs, in order, with the table that configures each
-STAGE_TABLES = ("repair", "endpoints", "field", "graph", "embedder", "template", "skinning")
+STAGE_TABLES = ("head", "repair", "endpoints", "field", "graph", "embedder", "template", "skinning")
 
 DEFAULT_CONFIG: dict[str, dict[str, Any]] = {
+    "head": {"name": "shape"},
     "repair": {"name": "auto"},
     "endpoints": {"name": "auto"},
     "field": {"name": "harmonic"},

@@ -11,6 +11,11 @@ hookimpl = pluggy.HookimplMarker("skelframe")
 
 
 @hookspec
+def register_head_finders(register):
+    """Register head finders (:class:`skelframe.stages.HeadFinder`)."""
+
+
+@hookspec
 def register_repair_stages(register):
     """Register mesh repair stages (:class:`skelframe.stages.RepairStage`)."""
 

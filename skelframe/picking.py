@@ -49,6 +49,14 @@ def resolve_vertex(mesh: Mesh, spec: str, what: str = "head") -> int:
     return idx
 
 
+def resolve_head(mesh: Mesh, spec: str) -> int | str:
+    """``--head``: ``"auto"`` (the run's ``head`` stage finds it) or a vertex, as
+    :func:`resolve_vertex` reads it."""
+    if str(spec).strip().lower() == "auto":
+        return "auto"
+    return resolve_vertex(mesh, spec, "head")
+
+
 def resolve_vertices(mesh: Mesh, spec: str, what: str = "endpoint") -> list[int]:
     """Vertex ids from a ``;``-separated list of indices or points."""
     items = [x for x in str(spec).split(";") if x.strip()]

@@ -1,5 +1,6 @@
 """The pipeline: stages run in order, each timed, the exact config recorded.
 
+    (head ─▶ Head: only for head="auto" or an exporter's source_up_axis = "auto")
     mesh ─repair─▶ Mesh ─endpoints─▶ Endpoints ─field─▶ ScalarField ─graph─▶ ContourGraph
          ─embedder─▶ Skeleton ─template─▶ Skeleton ─skinning─▶ Rig ─exporters─▶ files
 """
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .artifacts import ContourGraph, Endpoints, Mesh, Rig, ScalarField, Skeleton
+from .artifacts import ContourGraph, Endpoints, Head, Mesh, Rig, ScalarField, Skeleton
 from .config import DEFAULT_CONFIG, STAGE_TABLES, merge
 from .context import RunContext
 from .limb_audit import dropped_limbs
@@ -163,33 +164,36 @@ class Pipeline:
         return {n: self.registry.create("template", n, tables.get(n, {})) for n in names}
 
     # -- running ------------------------------------------------------------------------
-    def run(self, mesh: Mesh, head: int, progress: Progress | None = None,
+    def run(self, mesh: Mesh, head: int | str, progress: Progress | None = None,
             load_seconds: float = 0.0) -> RunResult:
         """Run every stage on ``mesh`` from the head vertex ``head``.
 
         Parameters
         ----------
         mesh : Mesh
-        head : int
-            Vertex id on the middle of the head.
+        head : int or "auto"
+            Vertex id on the middle of the head, or ``"auto"``: the ``head`` stage finds it
+            from the shape, and the run stops with a :class:`~skelframe.errors.SkelframeError`
+            when that stage is not confident (``result.info["head"]`` records what it found).
         progress : Progress, optional
         load_seconds : float
             Time already spent reading the mesh, counted in ``timings["total"]``.
         """
-        try:   # an int or a numpy integer; not a bool, a float, a string or a point
-            if isinstance(head, bool):
-                raise TypeError
-            head = operator.index(head)
-        except TypeError:
-            shown = " ".join(repr(head).split())
-            shown = shown if len(shown) <= 60 else shown[:57] + "..."
-            raise SkelframeError(f"head must be an integer vertex id, got {type(head).__name__} {shown}; "
-                                 f"pass a vertex id, or resolve a point first with "
-                                 f"skelframe.picking.resolve_vertex(mesh, \"x,y,z\")") from None
+        if not (isinstance(head, str) and head == "auto"):
+            try:   # an int or a numpy integer; not a bool, a float, a string or a point
+                if isinstance(head, bool):
+                    raise TypeError
+                head = operator.index(head)
+            except TypeError:
+                shown = " ".join(repr(head).split())
+                shown = shown if len(shown) <= 60 else shown[:57] + "..."
+                raise SkelframeError(f"head must be an integer vertex id or \"auto\", got {type(head).__name__} "
+                                     f"{shown}; pass a vertex id, or resolve a point first with "
+                                     f"skelframe.picking.resolve_vertex(mesh, \"x,y,z\")") from None
         progress = progress or Progress(enabled=False)
         progress.total = progress.total or 7
         check_mesh(mesh)   # the CLI's reader checks too; code calling the API gets the same errors
-        if not 0 <= int(head) < mesh.n_vertices:
+        if head != "auto" and not 0 <= int(head) < mesh.n_vertices:
             raise SkelframeError(f"head vertex {head} is out of range (the mesh has {mesh.n_vertices} vertices)")
         timings: dict[str, float] = {}
         if load_seconds:
@@ -205,6 +209,7 @@ class Pipeline:
             timings[kind] = round(time.perf_counter() - t0, 6)
             return out
 
+        head = self._find_head(mesh, head, timed, progress, ran, info)
         # one context per run: the derived data the stages share lives and dies with it
         context = RunContext(stages=self._stages)
         try:
@@ -219,6 +224,47 @@ class Pipeline:
         timings["total"] = round(time.perf_counter() - t_start + load_seconds, 6)
         return RunResult(mesh=mesh, work_mesh=work, endpoints=endpoints, field=fld, graph=graph,
                          raw_skeleton=raw, skeleton=skel, config=ran, timings=timings, info=info, rig=rig)
+
+    def needs_up_axis(self) -> bool:
+        """Whether an exporter is set to ``source_up_axis = "auto"``: the run then asks the
+        ``head`` stage for the file's up axis, even with a given head."""
+        return any(exp.get_params().get("source_up_axis") == "auto" for exp in self._exporters.values())
+
+    def find_head(self, mesh: Mesh, head: int | None = None) -> Head:
+        """Run the ``head`` stage on ``mesh``: find the head (``head`` None) or keep ``head``,
+        and find the file's up axis.
+
+        Returns
+        -------
+        Head
+
+        Raises
+        ------
+        SkelframeError
+            Asked to find the head, and the stage is not confident (its reason, one line).
+        """
+        finder = self._stages["head"]
+        found = finder.run(mesh, head)
+        if not isinstance(found, Head) or not 0 <= found.vertex < mesh.n_vertices:
+            raise StageError(f"head {finder.name}: run(mesh, head) must return a Head with a vertex of "
+                             f"the mesh, got {type(found).__name__}")
+        if head is None and not found.confident:
+            raise SkelframeError(f"head auto: {found.reason}; give the head (--head VERTEX)")
+        return found
+
+    def _find_head(self, mesh: Mesh, head, timed, progress, ran, info) -> int:
+        """The head vertex: ``head``, or the ``head`` stage's find for ``"auto"``; the stage
+        also runs for a given head when an exporter needs the up axis. Records what it found
+        under ``info["head"]``."""
+        finder = self._stages["head"]
+        ran["head"] = {"name": finder.name, **finder.get_params()}
+        if head != "auto" and not self.needs_up_axis():
+            return int(head)
+        progress.total += 1
+        found = timed("head", f"head {finder.name}",
+                      lambda: self.find_head(mesh, None if head == "auto" else int(head)))
+        info["head"] = found.record()
+        return found.vertex
 
     def _run_stages(self, mesh: Mesh, head: int, context: RunContext, timed, progress, ran, info):
         """The stages of :meth:`run` in order, sharing ``context``; returns what they made."""

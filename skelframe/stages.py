@@ -19,7 +19,7 @@ from typing import Any, ClassVar
 from .errors import ConfigError
 
 __all__ = [
-    "Stage", "RepairStage", "EndpointDetector", "FieldSolver", "GraphBuilder",
+    "Stage", "HeadFinder", "RepairStage", "EndpointDetector", "FieldSolver", "GraphBuilder",
     "Embedder", "Template", "Skinner", "Exporter", "KINDS",
 ]
 
@@ -90,6 +90,21 @@ class Stage:
         if not ok:
             raise ConfigError(
                 f"{self.kind}.{param} must be {expected}, got {getattr(self, param)!r}")
+
+
+class HeadFinder(Stage):
+    """Finds the head vertex and the file's up axis from the shape.
+
+    ``run(mesh, head=None) -> Head``. With ``head`` None it chooses the head vertex (for
+    ``--head auto``) and says how sure it is (``Head.confident``); with a vertex id it keeps
+    that head and finds only the up axis (for the exporters' ``source_up_axis = "auto"``).
+    The pipeline runs it on the input mesh only when one of those two is asked for.
+    """
+
+    kind = "head"
+
+    def run(self, mesh, head=None):  # pragma: no cover - interface
+        raise NotImplementedError
 
 
 class RepairStage(Stage):
@@ -237,6 +252,7 @@ class Exporter(Stage):
 
 
 KINDS: dict[str, type[Stage]] = {
+    "head": HeadFinder,
     "repair": RepairStage,
     "endpoints": EndpointDetector,
     "field": FieldSolver,
@@ -249,6 +265,7 @@ KINDS: dict[str, type[Stage]] = {
 
 #: the hook that registers each kind
 HOOKS: dict[str, str] = {
+    "head": "register_head_finders",
     "repair": "register_repair_stages",
     "endpoints": "register_endpoint_detectors",
     "field": "register_field_solvers",

@@ -36,7 +36,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .artifacts import ContourGraph, Endpoints, Mesh, Rig, ScalarField, Skeleton
+from .artifacts import ContourGraph, Endpoints, Head, Mesh, Rig, ScalarField, Skeleton
 from .errors import ConfigError, SkelframeError
 from .stages import Stage
 
@@ -183,6 +183,8 @@ def _build_like_the_registry(cls: type, params: dict) -> Stage:
 def _run(stage: Stage, art, outdir: Path):
     """The stage's output on the inputs ``art``; an exporter's is the bytes of its file."""
     kind, m = stage.kind, art.work_mesh
+    if kind == "head":
+        return stage.run(art.mesh)                    # find the head on the input mesh
     if kind == "repair":
         return stage.run(art.mesh)
     if kind == "endpoints":
@@ -244,7 +246,7 @@ def _difference(a, b, where: str = "output") -> str | None:
             return f"{where}: shape {a.shape} against {b.shape}"
         return next((d for name in ("indptr", "indices", "data")
                      if (d := _difference(getattr(a, name), getattr(b, name), f"{where}.{name}"))), None)
-    if isinstance(a, (Mesh, Endpoints, ScalarField, ContourGraph, Skeleton, Rig)):
+    if isinstance(a, (Mesh, Head, Endpoints, ScalarField, ContourGraph, Skeleton, Rig)):
         for f in dataclasses.fields(a):
             if f.name != "info":
                 d = _difference(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
@@ -394,6 +396,15 @@ def _skeleton_output(out, art):
     _expect(int(np.count_nonzero(out.parents < 0)) == 1, "a skeleton has exactly one root (parent -1)")
 
 
+def _head_output(out, art):
+    _expect(isinstance(out, Head), f"run(mesh) must return a Head, got {type(out).__name__}")
+    _expect(0 <= out.vertex < art.mesh.n_vertices,
+            f"head vertex {out.vertex} is not a vertex (n = {art.mesh.n_vertices})")
+    _expect(out.found, "run(mesh) without a head must say it found one (found=True)")
+    _expect(bool(out.reason.strip()) and "\n" not in out.reason, "reason must be one line")
+    json.dumps(out.record())      # JSON-serialisable, for skeleton.json
+
+
 def _skinning_output(out, art):
     import scipy.sparse as sp
 
@@ -417,7 +428,7 @@ def _exporter_output(out, art):
 
 
 _OUTPUT_CHECKS = {
-    "repair": _repair_output, "endpoints": _endpoints_output, "field": _field_output,
+    "head": _head_output, "repair": _repair_output, "endpoints": _endpoints_output, "field": _field_output,
     "graph": _graph_output, "embedder": _skeleton_output, "template": _skeleton_output,
     "skinning": _skinning_output, "exporter": _exporter_output,
 }
@@ -478,6 +489,10 @@ def _bad_inputs(kind: str, art) -> list[tuple[str, tuple]]:
     m = art.work_mesh
     n = m.n_vertices
     empty_graph = ContourGraph(_empty_multigraph())
+    if kind == "head":
+        nm = art.mesh.n_vertices
+        return [("a mesh without faces", (Mesh(np.zeros((3, 3)), np.zeros((0, 3), dtype=np.int64)),)),
+                (f"a given head {nm + 5} out of range", (art.mesh, nm + 5))]
     if kind == "repair":
         return [("a mesh without faces", (Mesh(np.zeros((3, 3)), np.zeros((0, 3), dtype=np.int64)),))]
     if kind == "endpoints":

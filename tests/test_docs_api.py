@@ -107,7 +107,7 @@ def test_a_head_that_is_not_a_vertex_id_is_one_clear_error(fox, pipe, head):
         pipe.run(fox, head=head)
     msg = str(exc.value)
     assert "\n" not in msg
-    assert msg.startswith("head must be an integer vertex id, got ")
+    assert msg.startswith("head must be an integer vertex id or \"auto\", got ")
     assert "pass a vertex id" in msg and "skelframe.picking.resolve_vertex" in msg
 
 

@@ -14,7 +14,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PLUGINS = ROOT / "plugins"
 CORE = ROOT / "skelframe"
-STAGE_KINDS = ("fields", "endpoints", "graph", "embedders", "templates", "exporters", "repair", "skinning")
+STAGE_KINDS = ("fields", "endpoints", "graph", "embedders", "templates", "exporters", "repair", "skinning", "head")
 
 
 def _module_name(path: Path) -> str:

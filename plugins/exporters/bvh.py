@@ -39,7 +39,7 @@ from skelframe import hookimpl
 from skelframe.atomic import atomic_path
 from skelframe.stages import Exporter
 
-from skelframe_plugins.lib.axes import AXES, convert_points
+from skelframe_plugins.lib.axes import AXES, SOURCE_AXES, convert_points, source_up_axis
 from skelframe_plugins.lib.names import make_unique
 
 __all__ = ["BvhExporter", "bvh_names", "end_site_offsets", "bvh_document", "format_number",
@@ -220,7 +220,7 @@ class BvhExporter(Exporter):
 
     def validate(self):
         self._check(self.up_axis in AXES, "up_axis", "'Y' or 'Z'")
-        self._check(self.source_up_axis in AXES, "source_up_axis", "'Y' or 'Z'")
+        self._check(self.source_up_axis in SOURCE_AXES, "source_up_axis", "'Y', 'Z' or 'auto'")
         for p in ("scale", "fps"):
             v = getattr(self, p)
             self._check(isinstance(v, (int, float)) and not isinstance(v, bool)
@@ -229,7 +229,8 @@ class BvhExporter(Exporter):
     def write(self, result, path):
         self.validate()
         sk = result.skeleton
-        joints = convert_points(sk.joints, float(self.scale), self.source_up_axis, self.up_axis)
+        source = source_up_axis(result, self.source_up_axis, "export.bvh")
+        joints = convert_points(sk.joints, float(self.scale), source, self.up_axis)
         up = np.array([0.0, 1.0, 0.0]) if self.up_axis == "Y" else np.array([0.0, 0.0, 1.0])
         text = bvh_document(joints, sk.parents, bvh_names(sk.names), 1.0 / float(self.fps), up)
         with atomic_path(path) as tmp:

@@ -49,7 +49,7 @@ from skelframe.atomic import atomic_path
 from skelframe.errors import StageError
 from skelframe.stages import Exporter
 
-from skelframe_plugins.lib.axes import AXES, convert_points, coordinate_record
+from skelframe_plugins.lib.axes import SOURCE_AXES, convert_points, coordinate_record, source_up_axis
 from skelframe_plugins.lib.binding import rigid_binding
 from skelframe_plugins.lib.names import make_unique
 from skelframe_plugins.lib.skin_weights import limit_influences
@@ -264,7 +264,7 @@ class GltfExporter(Exporter):
         self.source_up_axis = source_up_axis
 
     def validate(self):
-        self._check(self.source_up_axis in AXES, "source_up_axis", "'Y' or 'Z'")
+        self._check(self.source_up_axis in SOURCE_AXES, "source_up_axis", "'Y', 'Z' or 'auto'")
         v = self.scale
         self._check(isinstance(v, (int, float)) and not isinstance(v, bool)
                     and math.isfinite(v) and v > 0, "scale", "a positive number")
@@ -272,7 +272,8 @@ class GltfExporter(Exporter):
     def write(self, result, path):
         """Write ``path`` (a GLB file, whatever its extension)."""
         self.validate()
-        doc = build_gltf(result, scale=float(self.scale), source_up_axis=self.source_up_axis)
+        source = source_up_axis(result, self.source_up_axis, "export.glb")
+        doc = build_gltf(result, scale=float(self.scale), source_up_axis=source)
         data = b"".join(doc.save_to_bytes())
         if data[:4] != b"glTF" or struct.unpack_from("<I", data, 8)[0] != len(data):
             raise StageError(f"glb: could not encode {path}")

@@ -48,6 +48,8 @@ def skeleton_document(result) -> dict:
     }
     if source is not None:
         doc["source_skeleton"] = source
+    if "head" in result.info:         # the head stage ran: --head auto, or an "auto" up axis
+        doc["head"] = result.info["head"]
     if ep is not None:
         on = work if work is not None else mesh
         doc["endpoints"] = {

@@ -44,7 +44,7 @@ from skelframe.atomic import atomic_path
 from skelframe.errors import StageError
 from skelframe.stages import Exporter
 
-from skelframe_plugins.lib.axes import AXES, convert_points, coordinate_record
+from skelframe_plugins.lib.axes import AXES, SOURCE_AXES, convert_points, coordinate_record, source_up_axis
 from skelframe_plugins.lib.binding import rigid_binding
 from skelframe_plugins.lib.names import make_unique
 
@@ -259,7 +259,7 @@ class UsdExporter(Exporter):
     def validate(self):
         self._check(self.format in FORMATS, "format", "'usda' or 'usdc'")
         self._check(self.up_axis in AXES, "up_axis", "'Y' or 'Z'")
-        self._check(self.source_up_axis in AXES, "source_up_axis", "'Y' or 'Z'")
+        self._check(self.source_up_axis in SOURCE_AXES, "source_up_axis", "'Y', 'Z' or 'auto'")
         for p in ("meters_per_unit", "scale"):
             v = getattr(self, p)
             self._check(isinstance(v, (int, float)) and not isinstance(v, bool)
@@ -271,7 +271,8 @@ class UsdExporter(Exporter):
     def write(self, result, path):
         """Write ``path``; ``.usda`` / ``.usdc`` in its name choose the format, else ``format``."""
         self.validate()
-        stage = build_stage(result, up_axis=self.up_axis, source_up_axis=self.source_up_axis,
+        source = source_up_axis(result, self.source_up_axis, "export.usd")
+        stage = build_stage(result, up_axis=self.up_axis, source_up_axis=source,
                             meters_per_unit=float(self.meters_per_unit), scale=float(self.scale),
                             default_prim=self.default_prim)
         path = Path(path)

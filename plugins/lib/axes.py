@@ -6,9 +6,12 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["AXES", "axis_conversion", "convert_points", "coordinate_record"]
+__all__ = ["AXES", "SOURCE_AXES", "axis_conversion", "convert_points", "coordinate_record", "source_up_axis"]
 
 AXES = ("Y", "Z")
+#: what an exporter's ``source_up_axis`` takes: an axis, or ``"auto"`` (found by the run's
+#: ``head`` stage from where the body stands, :func:`source_up_axis`)
+SOURCE_AXES = (*AXES, "auto")
 
 #: rows map a source vector to the target frame: ``new = old @ _ROT[(src, dst)].T``
 _ROT = {
@@ -75,3 +78,34 @@ def coordinate_record(scale: float, source_up: str, up: str, meters_per_unit: fl
         "axis_mapping": _MAPPING[(source_up, up)],
         "meters_per_unit": float(meters_per_unit),
     }
+
+
+def source_up_axis(result, value: str, who: str) -> str:
+    """The source up axis an exporter converts from: ``value``, or for ``"auto"`` the one the
+    run's ``head`` stage found (``result.info["head"]["up_axis"]``).
+
+    Parameters
+    ----------
+    result : skelframe.pipeline.RunResult
+    value : {"Y", "Z", "auto"}
+    who : str
+        The exporter, for the error message (``"export.usd"``).
+
+    Returns
+    -------
+    {"Y", "Z"}
+
+    Raises
+    ------
+    SkelframeError
+        ``"auto"`` on a result whose run did not find the up axis (one built by hand).
+    """
+    if value != "auto":
+        return value
+    axis = (result.info.get("head") or {}).get("up_axis")
+    if axis not in AXES:
+        from skelframe.errors import SkelframeError
+
+        raise SkelframeError(f"{who}.source_up_axis = \"auto\" needs the up axis the run's head stage "
+                             f"finds (result.info[\"head\"]), and this result has none; give 'Y' or 'Z'")
+    return axis

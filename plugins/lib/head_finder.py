@@ -56,7 +56,7 @@ from scipy.spatial import cKDTree
 
 from skelframe_plugins.lib.persistence import max_persistence
 
-__all__ = ["HeadGuess", "find_head", "head_on_mirror_plane", "snap_axis", "MIN_CONFIDENCE"]
+__all__ = ["HeadGuess", "find_head", "head_on_mirror_plane", "snap_axis", "surface_samples", "MIN_CONFIDENCE"]
 
 #: below this confidence a caller should abstain and ask for the head (docs/head-auto.md)
 MIN_CONFIDENCE = 0.3
@@ -161,7 +161,7 @@ def snap_axis(v) -> str:
 
 # --------------------------------------------------------------------------- sampling
 
-def _surface_samples(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int):
+def surface_samples(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int):
     """``n`` points uniform by area, and the total area.
 
     Only face areas and the random stream decide which face and which barycentric point is
@@ -361,7 +361,7 @@ def find_head(vertices, faces, *, n_samples: int = 3000, n_landmarks: int = 32, 
         raise ValueError(f"faces must have shape (m, 3) with m > 0, got {F.shape}")
     F = F.astype(np.int64, copy=False)
     scale = float(np.max(V.max(axis=0) - V.min(axis=0)))
-    P, _ = _surface_samples(V, F, int(n_samples), int(seed))
+    P, _ = surface_samples(V, F, int(n_samples), int(seed))
     N = len(P)
     tree = cKDTree(P)
     G = _knn_graph(P, tree, int(k))

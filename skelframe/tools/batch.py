@@ -160,6 +160,8 @@ def _check_head(value, where: str) -> str | None:
             return ",".join(repr(float(x)) for x in value)
         raise SkelframeError(f"{where}: head must be a vertex index or a point x,y,z, got {value!r}")
     text = str(value).strip()
+    if text.lower() == "auto":
+        return "auto"
     parts = [p.strip() for p in text.split(",")]
     try:
         if len(parts) == 1:
@@ -525,14 +527,14 @@ def _rig(task: dict):
     """The steps of ``skelframe run`` for one asset: config, mesh, head, run, export."""
     from ..config import merge
     from ..meshio import load_mesh
-    from ..picking import resolve_vertex, resolve_vertices
+    from ..picking import resolve_head, resolve_vertices
     from ..pipeline import Pipeline
 
     pipe = Pipeline(task["config"])
     t0 = time.perf_counter()
     mesh = load_mesh(task["path"])
     load_s = time.perf_counter() - t0
-    head = resolve_vertex(mesh, task["head"], "head")
+    head = resolve_head(mesh, task["head"])
     spec = task.get("endpoints")
     if spec is not None and spec.strip() != "auto":
         verts = resolve_vertices(mesh, spec)
@@ -1035,7 +1037,7 @@ def _run_jobs(assets, plans, opts: BatchOptions, runner, known) -> BatchResult:
         row = _row(a, file_hash(a.path), csha)
         order.append(row)
         if a.head is None:
-            row["error"] = "no head given (add it to the manifest or the --heads file)"
+            row["error"] = "no head given (add it to the manifest or the --heads file, or use --head auto)"
             rows[i] = row
             continue
         if opts.resume:
@@ -1163,6 +1165,9 @@ def run_from_args(args) -> int:
     base = load_config(args.config) if args.config else {}
     heads = read_heads(args.heads) if args.heads else None
     assets, unused = collect_assets(args.inputs, heads, outdir=out)
+    if getattr(args, "head", None) == "auto":
+        for a in assets:
+            a.head = a.head or "auto"
     for key in unused:
         print(f"warning: --heads entry {key!r} matches no asset", file=sys.stderr)
     mode = "quiet" if args.quiet else ("tty" if sys.stdout.isatty() else "lines")

@@ -60,6 +60,7 @@ import json
 import os
 import re
 import shutil
+import sys
 import tempfile
 import textwrap
 import time
@@ -881,6 +882,17 @@ def _plural(n: int, word: str) -> str:
     return f"{n} {word}{'' if n == 1 else 's'}"
 
 
+def _found_head(mesh, base: dict, registry) -> int:
+    """``--head auto``: the ``head`` stage of the base config finds it (or the comparison
+    stops with its reason); the vertex is printed."""
+    from ..pipeline import Pipeline
+
+    found = Pipeline(base, registry=registry).find_head(mesh)
+    print(f"head: vertex {found.vertex} found from the shape ({found.method}, confidence "
+          f"{found.confidence:.2f})", file=sys.stderr)
+    return found.vertex
+
+
 def _command_line(args) -> str:
     import shlex
 
@@ -902,7 +914,7 @@ def run_from_args(args) -> int:
     """``skelframe compare``: check every input, run the variants, print where the report is."""
     from .evaluation import read_skeleton
     from ..meshio import load_mesh
-    from ..picking import resolve_vertex, resolve_vertices
+    from ..picking import resolve_head, resolve_vertices
     from ..pipeline import ensure_writable_dir
 
     if getattr(args, "skinning", None) is not None:
@@ -921,7 +933,9 @@ def run_from_args(args) -> int:
     t0 = time.perf_counter()
     mesh = load_mesh(args.mesh)
     load_s = time.perf_counter() - t0
-    head = resolve_vertex(mesh, args.head, "head")
+    head = resolve_head(mesh, args.head)
+    if head == "auto":     # found once, so that every variant starts from the same head
+        head = _found_head(mesh, base, registry)
     if args.endpoints is not None and args.endpoints.strip() != "auto":
         verts = resolve_vertices(mesh, args.endpoints)
         base = merge(base, {"endpoints": {"name": registry.vertex_detector(), "vertices": verts}})

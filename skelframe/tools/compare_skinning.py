@@ -39,7 +39,7 @@ from ..errors import ConfigError, SkelframeError
 from ..jsonable import to_jsonable
 from ..progress import Progress
 from ..registry import Registry, get_registry
-from .compare import (PICTURE_FACES, PICTURE_SIZE, PICTURE_VIEWS, CompareResult, _StageTracker,
+from .compare import (PICTURE_FACES, PICTURE_SIZE, PICTURE_VIEWS, CompareResult, _StageTracker, _found_head,
                       _base_config, _command_line, _fmt, _img, _one_line, _page, _page_title,
                       _plural, _publish, _slug, _td)
 
@@ -557,7 +557,7 @@ def _run_skinning_from_args(args) -> int:
     from .evaluation import read_skeleton
     from .skin_scores import read_skin
     from ..meshio import load_mesh
-    from ..picking import resolve_vertex, resolve_vertices
+    from ..picking import resolve_head, resolve_vertices
     from ..pipeline import Pipeline, ensure_writable_dir
 
     registry = get_registry()
@@ -576,7 +576,9 @@ def _run_skinning_from_args(args) -> int:
     t0 = time.perf_counter()
     mesh = load_mesh(args.mesh)
     load_s = time.perf_counter() - t0
-    head = resolve_vertex(mesh, args.head, "head")
+    head = resolve_head(mesh, args.head)
+    if head == "auto":     # found once, so that every variant starts from the same head
+        head = _found_head(mesh, base, registry)
     if args.endpoints is not None and args.endpoints.strip() != "auto":
         verts = resolve_vertices(mesh, args.endpoints)
         base = merge(base, {"endpoints": {"name": registry.vertex_detector(), "vertices": verts}})

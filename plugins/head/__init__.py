@@ -1,0 +1,2 @@
+"""Stages of kind ``head``: the head vertex and the file's up axis, found from the shape.
+"""
