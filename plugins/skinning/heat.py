@@ -2,11 +2,13 @@
 of 3D characters", section 4), the smooth weights Blender calls "automatic weights".
 
 Each joint's weight is the equilibrium of heat diffusing over the surface, with every vertex
-heated by its nearest *visible* bone: ``(-Δ + H) w_q = H p_q``, ``H_ii = c / d_i²`` with ``d_i``
-the distance to that bone (``skelframe_plugins.lib.skin_weights.heat_weights`` has the
-discretisation and the scaling). Weights fall off smoothly across joints, so a continuous
-surface bends instead of creasing; each part of a many-part mesh is solved on its own, and a
-part that sees no bone is bound rigidly, so no vertex is ever left without weight (Blender's
+heated by its nearest bone if it can see it: ``(-Δ + H) w_q = H p_q``, ``H_ii = c / d_i²`` with
+``d_i`` the distance to that bone, ``H_ii = 0`` where the nearest bone is hidden (as in Pinocchio
+and Blender: such a vertex takes its weights from its neighbours, not from a farther bone it
+happens to see; ``skelframe_plugins.lib.skin_weights.heat_weights`` has the discretisation and
+the scaling). Weights fall off smoothly across joints, so a continuous surface bends instead of
+creasing; each part of a many-part mesh is solved on its own, and a part where no vertex sees
+its nearest bone is bound rigidly, so no vertex is ever left without weight (Blender's
 "failed to find solution for one or more bones" cannot happen here).
 
 ``c = 3`` by default, not the paper's 1: it is about the scaling of Pinocchio's operator, whose
