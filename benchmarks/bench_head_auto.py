@@ -24,7 +24,13 @@ that setting).
 Thresholds: the script also chooses the plausibility threshold on thickness and the
 confidence threshold on the meshes with even index in sorted order and reports them on the
 odd ones, and vice versa (``split-half``), by maximising the share right under the
-constraint wrong <= 3 % on the choosing half.
+constraint wrong <= 3 % on the choosing half. It does the same for the two numbers of the
+head rules (``--rules``: :data:`~skelframe_plugins.lib.head_finder.BUMP_PERSISTENCE`, the
+shortest protrusion without a neck that can be a head, and
+:data:`~skelframe_plugins.lib.head_finder.LEG_LENGTH`, how long a pair of legs is for the
+arthropod test), re-deciding every run from its recorded extremities with
+``head_finder._choose`` (thickness and confidence at their defaults); on a tie it keeps the
+weaker rule (the lower bump threshold, the longer legs).
 """
 from __future__ import annotations
 
@@ -137,6 +143,39 @@ def choose(runs):
     return best[1], best[2]
 
 
+def redecide(run: dict, bump: float, legs: float) -> str:
+    """The outcome of a run with other rule numbers, from its recorded extremities."""
+    c = run["cands"]
+    order, _, margin, doubts = hf._choose(c["thickness"], c["persistence"], c["plane_distance"], c["paired"],
+                                          c["leg"], c["neck"], run["residual"], hf.PLANE_TOLERANCE,
+                                          bump_persistence=bump, leg_length=legs)
+    b = int(order[0])
+    ok = (not doubts and c["thickness"][b] >= hf.MIN_THICKNESS and margin >= hf.MIN_CONFIDENCE)
+    if not ok:
+        return "abstain"
+    return "right" if c["right"][b] else "wrong"
+
+
+RULE_GRID = [(b, l) for b in np.round(np.arange(0.0, 0.51, 0.05), 2) for l in (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 9.0)]
+
+
+def rule_shares(runs, b, l):
+    d = [redecide(r, b, l) for r in runs]
+    n = max(len(d), 1)
+    return {k: d.count(k) / n for k in ("right", "abstain", "wrong")}
+
+
+def choose_rules(runs):
+    """The (bump persistence, leg length) that maximise right with wrong <= 3 %."""
+    best = None
+    for b, l in RULE_GRID:
+        s = rule_shares(runs, b, l)
+        key = (s["wrong"] <= MAX_WRONG, s["right"] if s["wrong"] <= MAX_WRONG else -s["wrong"], -b, l)
+        if best is None or key > best[0]:
+            best = (key, float(b), float(l))
+    return best[1], best[2]
+
+
 def _file_up(runs) -> str:
     """The share of runs whose file up axis is right, among those where it can be scored."""
     scored = [r["file_up_right"] for r in runs if "file_up_right" in r]
@@ -184,7 +223,12 @@ def main() -> None:
                    # every failed check but the thickness one, whose threshold is swept below
                    "hard_doubts": [x for x in g.doubts if "is thin" not in x],
                    "residual": g.plane_residual, "up_angle": ang, "up_right": ang < 45.0,
-                   "up_method": g.up_method, "seconds": sec}
+                   "up_method": g.up_method, "seconds": sec,
+                   # every extremity, to re-decide the run with other rule numbers (redecide)
+                   "cands": {k: [cd[k] for cd in g.candidates] for k in
+                             ("thickness", "persistence", "plane_distance", "paired", "leg", "neck")}}
+            run["cands"]["right"] = [min(float(np.linalg.norm(V[cd["vertex"]] - q)) / mesh.scale for q in targets)
+                                     <= TOLERANCE for cd in g.candidates]
             run["outcome"] = decide(run, hf.MIN_THICKNESS, hf.MIN_CONFIDENCE)
             file_up = [a for a, e in (("Y", 1), ("Z", 2)) if np.allclose(up_true, np.eye(3)[e])]
             if file_up:
@@ -225,6 +269,18 @@ def main() -> None:
         t, cthr = choose(pick)
         sp, sr = shares(pick, t, cthr), shares(rep, t, cthr)
         print(f"  chosen on {'even' if half == 0 else 'odd'}: thickness >= {t:.2f}, confidence >= {cthr:.2f} -> "
+              f"choosing half right {sp['right']:.0%} abstain {sp['abstain']:.0%} wrong {sp['wrong']:.0%}; "
+              f"other half right {sr['right']:.0%} abstain {sr['abstain']:.0%} wrong {sr['wrong']:.0%}")
+    print(f"split-half rule numbers (bump persistence, default {hf.BUMP_PERSISTENCE}; leg length, default "
+          f"{hf.LEG_LENGTH}; 9 = no arthropod test):")
+    for half, other in ((0, 1), (1, 0)):
+        pick = [r for r in runs if r["index"] % 2 == half]
+        rep = [r for r in runs if r["index"] % 2 == other]
+        if not pick or not rep:
+            continue
+        b, l = choose_rules(pick)
+        sp, sr = rule_shares(pick, b, l), rule_shares(rep, b, l)
+        print(f"  chosen on {'even' if half == 0 else 'odd'}: bump persistence >= {b:.2f}, legs >= {l:.1f} -> "
               f"choosing half right {sp['right']:.0%} abstain {sp['abstain']:.0%} wrong {sp['wrong']:.0%}; "
               f"other half right {sr['right']:.0%} abstain {sr['abstain']:.0%} wrong {sr['wrong']:.0%}")
     if args.json:

@@ -138,3 +138,56 @@ def test_dev_meshes_head_and_up(load_shared, name, up):
     assert g.confident(), g.how
     assert _near(mesh, g.vertex, row["head"])
     assert snap_axis(g.up) == up
+
+
+def test_neck_ratio_sees_a_neck_and_not_a_bump():
+    """A ball on a thin stalk narrows below the ball; a bare ball's rings only widen then close."""
+    from skelframe_plugins.lib.head_finder import NECK_RATIO, _neck_ratio
+    from scipy.sparse.csgraph import dijkstra
+    from scipy.spatial import cKDTree
+    from skelframe_plugins.lib.head_finder import _knn_graph
+
+    rng = np.random.default_rng(0)
+    ball = rng.normal(size=(1500, 3))
+    ball = ball / np.linalg.norm(ball, axis=1, keepdims=True) + [0.0, 0.0, 3.0]
+    t = rng.random(1500) * 2 * np.pi
+    stalk = np.c_[0.3 * np.cos(t), 0.3 * np.sin(t), rng.random(1500) * 2.0]
+    P = np.r_[ball[ball[:, 2] > 2.1], stalk]
+    G = _knn_graph(P, cKDTree(P), 8)
+    tip = int(np.argmax(P[:, 2]))
+    d = dijkstra(G, directed=False, indices=tip)
+    assert _neck_ratio(P, d, float(d.max())) <= NECK_RATIO
+    B = ball - [0.0, 0.0, 3.0]
+    Gb = _knn_graph(B, cKDTree(B), 8)
+    db = dijkstra(Gb, directed=False, indices=int(np.argmax(B[:, 2])))
+    assert _neck_ratio(B, db, float(db.max())) > NECK_RATIO      # the cap of a ball: no neck
+
+
+def test_choose_rules():
+    """A short protrusion without a neck (a bump) is never the head; three pairs of legs doubt."""
+    from skelframe_plugins.lib.head_finder import _choose
+
+    thick, pers, off = [0.2, 0.1, 0.03, 0.03], [0.1, 0.6, 1.0, 0.9], [0.0, 0.0, 0.3, 0.3]
+    paired, leg, neck = [False, False, True, True], [0, 0, 0.9, 0.9], [1.0, 1.0, 1.0, 1.0]
+    order, score, margin, doubts = _choose(thick, pers, off, paired, leg, neck, 0.1, 0.05)
+    assert order[0] == 1 and score[0] == 0 and not doubts          # the bump is out, the snout wins
+    order, *_ = _choose(thick, pers, off, paired, leg, [0.5, 1.0, 1, 1], 0.1, 0.05)
+    assert order[0] == 0                                            # with a neck it is a head
+    six = _choose(thick + [0.03] * 4, pers + [0.9] * 4, off + [0.3] * 4, paired + [True] * 4,
+                  leg + [0.9] * 4, neck + [1.0] * 4, 0.1, 0.05)
+    assert any("pairs of legs" in x for x in six[3])
+
+
+@pytest.mark.parametrize("name", ["q_spider", "flamingo", "phoenix_bird"])
+def test_dev_meshes_no_longer_confidently_wrong(load_shared, name):
+    """The spider's abdomen and the birds' body bumps were confident heads; now they abstain."""
+    mesh, row = load_shared(name)
+    g = find_head(mesh.vertices, mesh.faces)
+    assert not g.confident() or _near(mesh, g.vertex, row["head"]), g.how
+
+
+def test_stegosaurus_head_beats_its_back_plates(load_shared):
+    mesh, row = load_shared("q_stegosaurus")
+    g = find_head(mesh.vertices, mesh.faces)
+    assert g.confident(), g.how
+    assert _near(mesh, g.vertex, row["head"])

@@ -31,7 +31,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from skelframe_plugins.lib.head_finder import surface_samples
+from skelframe_plugins.lib.head_finder import mesh_arrays, surface_samples
 
 __all__ = ["UpAxis", "up_axis_from_ground", "CANDIDATES", "CONTACT_SLAB", "CONTACT_GAP",
            "MIN_CONTACT_SHARE"]
@@ -125,13 +125,8 @@ def up_axis_from_ground(vertices, faces, head=None, *, n_samples: int = 6000, se
     ValueError
         Wrong shapes, no faces or no area.
     """
-    V = np.asarray(vertices, dtype=np.float64)
-    F = np.asarray(faces)
-    if V.ndim != 2 or V.shape[1] != 3:
-        raise ValueError(f"vertices must have shape (n, 3), got {V.shape}")
-    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
-        raise ValueError(f"faces must have shape (m, 3) with m > 0, got {F.shape}")
-    P, _ = surface_samples(V, F.astype(np.int64, copy=False), int(n_samples), int(seed))
+    V, F = mesh_arrays(vertices, faces)
+    P, _ = surface_samples(V, F, int(n_samples), int(seed))
     scale = float(np.max(V.max(axis=0) - V.min(axis=0)))
     found = {}
     for axis in CANDIDATES:

@@ -28,11 +28,17 @@ Method, and why (docs/head-auto.md has the measured figures):
    snout: the surface within a short geodesic radius of its tip is large, where a tail, a
    fin, a foot or a tentacle is thin. The score of an extremity is that area (as a fraction
    of the whole surface, within ``0.2 x`` the geodesic diameter of the tip), weighted by how
-   close the tip lies to the symmetry plane.
+   close the tip lies to the symmetry plane. A head protrudes: it ends a neck (the geodesic
+   rings around its tip narrow, ``NECK_RATIO``, before they take in half of the surface) or it
+   sticks far out (AGD persistence at least ``BUMP_PERSISTENCE``: a snout, a long neck); an
+   unpaired extremity that does neither is a bump of the body (a back, a belly, a plate, a
+   tucked pair of feet) and is not a candidate.
 5. **Confidence.** The relative margin of the best score over the runner-up, set to 0 when
    the best is not a plausible head: thin (``min_thickness``), off the symmetry plane, on a
    shape with no clear mirror plane, or one of a ring of five or more alike extremities (a
-   radial body, whose head is the hub the arms radiate from, not a tip). Callers abstain below a threshold
+   radial body, whose head is the hub the arms radiate from, not a tip), or when the body has
+   three or more pairs of legs (an arthropod: its legs all leave one segment, and its thick
+   unpaired end may be the abdomen behind a waist as well as the head). Callers abstain below a threshold
    (:data:`MIN_CONFIDENCE`) rather than rig from a foot.
 6. **Up and facing, from the ground contact.** The feet are the pair of mirrored
    extremities geodesically farthest from the head. Up is the direction in the symmetry
@@ -42,8 +48,9 @@ Method, and why (docs/head-auto.md has the measured figures):
    pairs. Up points from the feet to the body. The facing is the direction from the body's
    centre to the head, in the ground plane.
 
-The numbers (``min_persistence``, ``min_thickness``, :data:`MIN_CONFIDENCE`) were chosen on
-half of the development meshes and checked on the other half; docs/head-auto.md reports both.
+The numbers (``min_persistence``, ``min_thickness``, :data:`MIN_CONFIDENCE`,
+``BUMP_PERSISTENCE``, ``LEG_LENGTH``) are checked by choosing them on half of the development
+meshes and reporting them on the other half; docs/head-auto.md reports both.
 """
 from __future__ import annotations
 
@@ -56,7 +63,8 @@ from scipy.spatial import cKDTree
 
 from skelframe_plugins.lib.persistence import max_persistence
 
-__all__ = ["HeadGuess", "find_head", "head_on_mirror_plane", "snap_axis", "surface_samples", "MIN_CONFIDENCE"]
+__all__ = ["HeadGuess", "find_head", "head_on_mirror_plane", "snap_axis", "surface_samples", "mesh_arrays",
+           "MIN_CONFIDENCE"]
 
 #: below this confidence a caller should abstain and ask for the head (docs/head-auto.md)
 MIN_CONFIDENCE = 0.3
@@ -79,6 +87,17 @@ MAX_PLANE_RESIDUAL = 0.3
 #: the size of a head, as a fraction of the model's largest side (about an eighth of a
 #: human's height, a fifth of a horse's length): where the head's own mirror plane is fitted
 HEAD_SIZE = 0.1
+#: a neck: the cross-section (radius of gyration of the geodesic ring around the tip) falls
+#: to at most this fraction of its widest value nearer the tip (the head is wider than its neck)
+NECK_RATIO = 0.8
+#: a protrusion shorter than this (AGD persistence, fraction of the AGD range) with no neck is
+#: a bump of the body (a back, a belly, a plate), not a head (split-half: docs/head-auto.md)
+BUMP_PERSISTENCE = 0.3
+#: a leg is a paired extremity at least this fraction as long (persistence) as the longest
+#: extremity; three or more pairs of legs on one body segment: an arthropod (split-half)
+LEG_LENGTH = 0.5
+#: vertebrates have at most two pairs of limbs; arthropods three (insects) or four (spiders)
+ARTHROPOD_PAIRS = 3
 
 
 @dataclass(frozen=True)
@@ -160,6 +179,23 @@ def snap_axis(v) -> str:
 
 
 # --------------------------------------------------------------------------- sampling
+
+def mesh_arrays(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
+    """``vertices`` as ``(n, 3)`` float64 and ``faces`` as ``(m, 3)`` int64, ``m > 0``.
+
+    Raises
+    ------
+    ValueError
+        Wrong shapes, or no faces.
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(faces)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise ValueError(f"vertices must have shape (n, 3), got {V.shape}")
+    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
+        raise ValueError(f"faces must have shape (m, 3) with m > 0, got {F.shape}")
+    return V, F.astype(np.int64, copy=False)
+
 
 def surface_samples(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int):
     """``n`` points uniform by area, and the total area.
@@ -320,6 +356,82 @@ def _up_from_feet(P, dist_tips, tips, pairs, head_i, normal, centre, scale, n_di
     return (up if (head - centre) @ up >= 0 else -up), "principal axis"
 
 
+# --------------------------------------------------------------------------- neck
+
+def _neck_ratio(P, d, diameter, n_bins=40, reach=0.6):
+    """How much the cross-section narrows between a tip's blob and the body: the least ratio
+    of the geodesic ring's radius of gyration to the widest ring nearer the tip (1: never
+    narrows). Rings of width ``diameter / n_bins`` (each twice as wide, overlapping, which
+    smooths them) out to ``reach`` geodesic diameters, and only while the region inside the
+    ring holds less than half of the surface (a head is smaller than the rest of the body;
+    beyond that the ring is in the body, not on the neck)."""
+    w = diameter / n_bins
+    N = len(P)
+    widest, ratio = 0.0, 1.0
+    for k in range(int(reach * n_bins)):
+        r = (k + 1) * w
+        if np.count_nonzero(d < r) >= 0.5 * N:
+            break
+        sel = (d >= r - w) & (d < r + w)
+        if np.count_nonzero(sel) < 3:
+            continue
+        X = P[sel]
+        g = float(np.sqrt(((X - X.mean(axis=0)) ** 2).sum(axis=1).mean()))
+        widest = max(widest, g)
+        if widest > 0:
+            ratio = min(ratio, g / widest)
+    return ratio
+
+
+def _choose(thick, pers, off, paired, leg, neck, residual, tol, *, min_thickness=MIN_THICKNESS,
+            bump_persistence=BUMP_PERSISTENCE, leg_length=LEG_LENGTH, neck_ratio=NECK_RATIO,
+            tiebreak=None):
+    """The head among the extremities (module docstring, steps 4 and 5).
+
+    ``thick``, ``pers``, ``off`` (distance to the plane, in the units of ``tol``), ``paired``
+    (bool), ``leg`` (for a paired tip, its pair's shorter persistence relative to the longest
+    extremity's; else 0) and ``neck`` (:func:`_neck_ratio`), one entry per extremity.
+    Returns ``(order, score, margin, doubts)``: the extremities best first, their scores, the
+    best score's relative margin over the runner-up, and the failed plausibility checks.
+    """
+    thick = np.asarray(thick, dtype=np.float64)
+    pers = np.asarray(pers, dtype=np.float64)
+    off = np.asarray(off, dtype=np.float64)
+    paired = np.asarray(paired, dtype=bool)
+    necked = np.asarray(neck, dtype=np.float64) <= neck_ratio
+    score = thick * np.exp(-(off / tol) ** 2)
+    score[paired] = 0.0                       # a paired limb is never the head
+    # a head protrudes: at the end of a neck, or far out (a snout, a long neck). A short
+    # protrusion that does not narrow is a bump of the body (a back, a belly, a plate)
+    bump = ~paired & ~necked & (pers < bump_persistence)
+    score[bump] = 0.0
+    tb = np.arange(len(score)) if tiebreak is None else np.asarray(tiebreak)
+    order = np.lexsort((tb, -score))
+    best = int(order[0])
+    second = float(score[order[1]]) if len(order) > 1 else 0.0
+    margin = (float(score[best]) - second) / float(score[best]) if score[best] > 0 else 0.0
+    doubts = []
+    if residual > MAX_PLANE_RESIDUAL:
+        doubts.append(f"no clear mirror plane (residual {residual:.2f})")
+    if score[best] <= 0:
+        doubts.append("no extremity protrudes like a head (every unpaired one is a bump of the body)")
+    if thick[best] < min_thickness:
+        doubts.append(f"the best extremity is thin ({thick[best]:.3f} of the surface near its tip)")
+    if off[best] >= tol:
+        doubts.append("the best extremity is off the symmetry plane")
+    # a ring of five or more alike extremities is a radial body (a starfish, an octopus):
+    # its head is the hub the arms radiate from, not the tip of one of them
+    alike = np.abs(thick - thick[best]) <= RADIAL_LIKENESS * thick[best]
+    if int(alike.sum()) >= RADIAL_ORDER:
+        doubts.append(f"radial body ({int(alike.sum())} alike extremities): the head is its hub")
+    # three or more pairs of legs: an arthropod, whose legs all leave one segment; its thick
+    # unpaired end may be the abdomen (a spider's, behind its waist) as well as the head
+    n_legs = int(np.count_nonzero(paired & (np.asarray(leg, dtype=np.float64) >= leg_length))) // 2
+    if n_legs >= ARTHROPOD_PAIRS:
+        doubts.append(f"{n_legs} pairs of legs: the thick end may be an abdomen, not the head")
+    return order, score, margin, doubts
+
+
 # --------------------------------------------------------------------------- main
 
 def find_head(vertices, faces, *, n_samples: int = 3000, n_landmarks: int = 32, k: int = 8,
@@ -353,13 +465,7 @@ def find_head(vertices, faces, *, n_samples: int = 3000, n_landmarks: int = 32, 
     ValueError
         Wrong shapes, no faces or no area.
     """
-    V = np.asarray(vertices, dtype=np.float64)
-    F = np.asarray(faces)
-    if V.ndim != 2 or V.shape[1] != 3:
-        raise ValueError(f"vertices must have shape (n, 3), got {V.shape}")
-    if F.ndim != 2 or F.shape[1] != 3 or len(F) == 0:
-        raise ValueError(f"faces must have shape (m, 3) with m > 0, got {F.shape}")
-    F = F.astype(np.int64, copy=False)
+    V, F = mesh_arrays(vertices, faces)
     scale = float(np.max(V.max(axis=0) - V.min(axis=0)))
     P, _ = surface_samples(V, F, int(n_samples), int(seed))
     N = len(P)
@@ -400,25 +506,20 @@ def find_head(vertices, faces, *, n_samples: int = 3000, n_landmarks: int = 32, 
     pairs = sorted({(min(i, int(j)), max(i, int(j))) for i, j in enumerate(near) if j != i and near[j] == i})
     paired = {i for ij in pairs for i in ij}
     thick = (dist_tips < THICKNESS_RADIUS * diameter).sum(axis=1) / N
-    on_plane = np.exp(-(off / tol) ** 2)
-    score = thick * on_plane
-    score[list(paired)] = 0.0                 # a paired limb is never the head
-    order = np.lexsort((tips, -score))
+    paired_mask = np.zeros(len(tips), dtype=bool)
+    paired_mask[list(paired)] = True
+    longest = float(tip_pers.max()) or 1.0
+    leg = np.zeros(len(tips))
+    for i, j in pairs:
+        leg[i] = leg[j] = min(tip_pers[i], tip_pers[j]) / longest
+    neck = np.ones(len(tips))
+    for i in range(len(tips)):
+        if not paired_mask[i]:
+            neck[i] = _neck_ratio(P, dist_tips[i], diameter)
+    order, score, margin, doubts = _choose(thick, tip_pers, off, paired_mask, leg, neck, residual, tol,
+                                           min_thickness=min_thickness, tiebreak=tips)
     best = int(order[0])
     second = float(score[order[1]]) if len(order) > 1 else 0.0
-    margin = (float(score[best]) - second) / float(score[best]) if score[best] > 0 else 0.0
-    doubts = []
-    if residual > MAX_PLANE_RESIDUAL:
-        doubts.append(f"no clear mirror plane (residual {residual:.2f})")
-    if thick[best] < min_thickness:
-        doubts.append(f"the best extremity is thin ({thick[best]:.3f} of the surface near its tip)")
-    if off[best] >= tol:
-        doubts.append("the best extremity is off the symmetry plane")
-    # a ring of five or more alike extremities is a radial body (a starfish, an octopus):
-    # its head is the hub the arms radiate from, not the tip of one of them
-    alike = np.abs(thick - thick[best]) <= RADIAL_LIKENESS * thick[best]
-    if int(alike.sum()) >= RADIAL_ORDER:
-        doubts.append(f"radial body ({int(alike.sum())} alike extremities): the head is its hub")
     confidence = 0.0 if doubts else float(np.clip(margin, 0.0, 1.0))
 
     # the mesh vertex nearest to the head tip (ties: lowest id)
@@ -440,7 +541,8 @@ def find_head(vertices, faces, *, n_samples: int = 3000, n_landmarks: int = 32, 
         vd_i = np.linalg.norm(V - P[tips[i]], axis=1)
         cands.append({"vertex": int(np.argmin(vd_i)), "score": float(score[i]),
                       "thickness": float(thick[i]), "persistence": float(tip_pers[i]),
-                      "plane_distance": float(off[i] / scale), "paired": bool(i in paired)})
+                      "plane_distance": float(off[i] / scale), "paired": bool(i in paired),
+                      "leg": float(leg[i]), "neck": float(neck[i])})
     kind = "two pairs of feet" if up_method == "two pairs of feet" else up_method
     how = (f"the thickest unpaired extremity of {len(tips)} (on the mirror plane, "
            f"{thick[best]:.2f} of the surface near its tip; runner-up {second:.2f}); up from {kind}")
