@@ -6,7 +6,7 @@ import itertools
 import numpy as np
 import pytest
 
-from conftest import EXAMPLE_MESH, shared
+from conftest import EXAMPLE_MESH
 from skelframe.meshio import load_mesh
 from skelframe_plugins.lib.head_finder import MIN_CONFIDENCE, find_head, snap_axis
 

@@ -173,3 +173,46 @@ def test_radial_scores_the_arms_a_bilateral_body_cannot_explain():
     dec = run(Mesh(v, f), head).info["template"]
     assert dec["candidates"]["radial"]["score"] == pytest.approx(5 / 8, abs=1e-4)
     assert dec["chosen"] == "radial" and dec["confidence"] == pytest.approx(5 / 8, abs=1e-4)
+
+
+def _artist(row):
+    import json
+
+    d = json.loads(row["truth"].read_text())
+    return {j["name"]: np.asarray(j["position"], float) for j in d["joints"]}
+
+
+@pytest.mark.parametrize("name, pairs, tol", [
+    # the artist's hip and shoulder joints, and how close (in % of the largest side) skelframe's
+    # come to them; the crotch and the armpit, where the old rule put them, were 2.5-8 % away
+    ("godot_mannequiny", {"thigh_l": "thigh.l", "thigh_r": "thigh.r", "hips": "pelvis",
+                          "upper_arm_l": "upperarm.l", "upper_arm_r": "upperarm.r"}, 1.5),
+    ("q_knight", {"thigh_l": "UpperLeg.L", "thigh_r": "UpperLeg.R",
+                  "upper_arm_l": "UpperArm.L", "upper_arm_r": "UpperArm.R",
+                  "shoulder_l": "Shoulder.L", "shoulder_r": "Shoulder.R"}, 3.5),
+])
+def test_biped_hips_and_shoulders_sit_where_the_artist_put_them(load_shared, name, pairs, tol):
+    """Hip joints at the thighs' centres one thigh radius above the crotch (not at the crotch
+    where the legs part), the pelvis between them, and the shoulder joints inside the deltoid,
+    an arm radius in from the armpit, with the clavicle halfway from the spine."""
+    mesh, row = load_shared(name)
+    res = run(mesh, row["head"])
+    assert res.skeleton.template == "biped"
+    j, art = joints(res), _artist(row)
+    size = float(np.ptp(mesh.vertices, axis=0).max())
+    far = {ours: round(float(np.linalg.norm(j[ours] - art[theirs])) / size * 100, 2) for ours, theirs in pairs.items()}
+    assert max(far.values()) < tol, far
+
+
+def test_biped_pelvis_lies_between_the_hip_joints_above_the_crotch(load_shared):
+    mesh, row = load_shared("homer")
+    res = run(mesh, row["head"])
+    j = joints(res)
+    up = np.asarray(res.skeleton.info["frame"]["up"])
+    left = np.asarray(res.skeleton.info["frame"]["left"])
+    assert np.allclose(j["hips"], (j["thigh_l"] + j["thigh_r"]) / 2)
+    for sd in "lr":
+        assert (j[f"thigh_{sd}"] - j[f"shin_{sd}"]) @ up > 0
+        # the clavicle between the spine and the shoulder joint, the shoulder inside the arm's root
+        s = np.sign((j[f"upper_arm_{sd}"] - j["chest"]) @ left)
+        assert 0 < s * (j[f"shoulder_{sd}"] - j["chest"]) @ left < s * (j[f"upper_arm_{sd}"] - j["chest"]) @ left

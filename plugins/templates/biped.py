@@ -3,17 +3,22 @@
 In the body's own frame (up = pelvis to shoulders, forward = where the feet point, left =
 up × forward):
 
-* ``hips``: the pelvis node pushed ``back`` of the way toward the back; ``spine_01..`` on the
-  line pelvis → shoulders at ``spine_fractions``, pushed back likewise (the spine lies
-  against the back, section 1.1); ``chest`` at the shoulder node, pushed back.
+* ``hips``: the pelvis, midway between the two hip joints (the ``thigh`` joints), inside
+  the pelvis; ``spine_01..`` on the line pelvis node → shoulders at ``spine_fractions``, pushed
+  ``back`` of the way toward the back (the spine lies against the back, section 1.1);
+  ``chest`` at the shoulder node, pushed back. (Without a thigh contour to measure, the
+  pelvis node pushed back, as the spine.)
 * ``neck`` and ``head`` at fractions of the line shoulders → head tip, ``head_end`` at the tip.
-* arms: ``shoulder`` (clavicle) halfway from the chest to the arm, ``upper_arm`` where the arm
-  leaves the trunk, ``forearm`` (elbow) at the sharpest bend of the arm's middle part (or
-  ``elbow_fraction`` if the arm is straight), ``hand`` (wrist) at the bend near the end,
-  ``hand_end`` at the finger tips.
-* legs: ``thigh`` above the point where the leg leaves the trunk (the hip joint is higher than
-  the crotch), ``shin`` (knee) at the sharpest bend of the leg's middle, ``foot`` (ankle) at
-  the bend near the end, ``toe`` at the tip.
+* arms: ``upper_arm`` (the shoulder joint, inside the deltoid) an arm radius in from the arm's
+  root contour (the armpit) along the arm, toward the trunk; ``shoulder`` (clavicle) halfway
+  from the top of the spine to it; ``forearm`` (elbow) at the sharpest bend of the arm's
+  middle part (or ``elbow_fraction`` if the arm is straight), ``hand`` (wrist) at the bend
+  near the end, ``hand_end`` at the finger tips.
+* legs: ``thigh`` (the hip joint, the thigh's centre of rotation) above the centre of the
+  thigh's cross-section a thigh radius below the crotch, one thigh radius above the crotch
+  (the radius is the girth of the leg's upper third over 2π, at most half the distance
+  between the two thighs); ``shin`` (knee) at the sharpest bend of the leg's middle, ``foot``
+  (ankle) at the bend near the end, ``toe`` at the tip.
 """
 from __future__ import annotations
 
@@ -23,11 +28,67 @@ from skelframe import hookimpl
 from skelframe.context import RunContext
 from skelframe.stages import Template
 
-from skelframe_plugins.toolkit.anatomy import SkeletonBuilder, bend_fraction, body_frame, detection_evidence, toward_surface
+from skelframe_plugins.toolkit.anatomy import (SkeletonBuilder, _index_at_length, _limb_radius, _line_from_index,
+                                               bend_fraction, body_frame, detection_evidence, toward_surface)
 from skelframe_plugins.toolkit.body_graph import analyse_graph
 from skelframe_plugins.toolkit.limbs import Trunk, add_extras, line_from, side_of_pair
 from skelframe_plugins.toolkit.params import check_fractions, is_number
 from skelframe_plugins.toolkit.head_neck import head_and_neck
+
+_HIP_DOWN = 1.0     # thigh radii down the leg's centre line where the thigh's centre is read
+_HIP_UP = 1.0       # thigh radii above the crotch: the centre of the femoral head
+_SHOULDER_IN = 1.0  # arm radii from the arm's root contour back toward the trunk
+_CLAVICLE = 0.5     # the clavicle joint: this far from the top of the spine to the shoulder
+
+
+def _hip_joints(lines, crotch_h: float, fr) -> list:
+    """The hip joints (the thighs' centres of rotation) and each leg's centre line below its own.
+
+    The leg's contours right under the crotch are pinched toward the saddle where the legs
+    part, so each thigh's centre is read a thigh radius further down its centre line (the
+    radius from the girth of the leg's upper third, and no more than half the distance between
+    the two thighs' centres: two thighs side by side cannot be thicker than that, whatever a
+    skirt or armour measures), and the joint is put above it, one radius above the crotch: a
+    ball of the thigh's radius, sitting on the crotch, inside the pelvis. ``None`` (both legs)
+    when a leg has no contour to measure.
+    """
+    radii = [_limb_radius(ln, 0.0, 0.33) for ln in lines]
+    if any(r is None for r in radii):
+        return [None, None]
+
+    def centres(rs):
+        idx = [_index_at_length(ln, _HIP_DOWN * r) for ln, r in zip(lines, rs)]
+        return idx, [ln.points[i] for ln, i in zip(lines, idx)]
+
+    idx, cs = centres(radii)
+    gap = cs[0] - cs[1]
+    half = 0.5 * float(np.linalg.norm(gap - (gap @ fr.up) * fr.up))
+    if any(r > half for r in radii):
+        radii = [min(r, half) for r in radii]
+        idx, cs = centres(radii)
+    return [(c + (crotch_h + _HIP_UP * r - float(c @ fr.up)) * fr.up, _line_from_index(ln, i))
+            for ln, r, i, c in zip(lines, radii, idx, cs)]
+
+
+def _shoulder_joint(ln, spine_top, fr):
+    """The shoulder joint (the head of the humerus), inside the deltoid: the arm's root
+    contour centre (the armpit, where the arm's contour closes, lies outside the joint) moved
+    back along the arm's direction toward the trunk by the arm's radius, but no more than
+    half its distance from the spine's top sideways."""
+    root = ln.points[0]
+    r = _limb_radius(ln, 0.0, 0.25)
+    if r is None:
+        return root.copy()
+    ax = ln.points[_index_at_length(ln, 2 * r)] - root
+    n = float(np.linalg.norm(ax))
+    if n == 0:
+        return root.copy()
+    ax = ax / n
+    move = _SHOULDER_IN * r
+    side = abs(float(ax @ fr.left))
+    if side > 0:
+        move = min(move, 0.5 * abs(float((root - spine_top) @ fr.left)) / side)
+    return root - move * ax
 
 
 def facing(tr: Trunk, up: np.ndarray, mesh) -> tuple[np.ndarray, str]:
@@ -79,7 +140,8 @@ class BipedTemplate(Template):
     Parameters
     ----------
     back : float
-        How far the pelvis and spine move from the contour centre toward the back.
+        How far the spine (and ``chest``) move from the contour centre toward the back; the
+        pelvis lies between the hip joints (it moves so only when no thigh can be measured).
     spine_fractions : list of float
         Where the spine joints sit on the line pelvis → shoulders.
     neck_fraction, head_fraction : float or "auto"
@@ -142,7 +204,14 @@ class BipedTemplate(Template):
         fr = body_frame(up, fwd)
         sk = SkeletonBuilder()
         sp = tr.spine
-        hips = sk.add("hips", toward_surface(body, sp, 0, -fr.forward, self.back), None)
+        # the hip joints first: the pelvis joint lies between them
+        hind_sides = side_of_pair(tr.hind, body.pos[tr.B.node], fr)
+        hip_at = _hip_joints(tr.hind, float(body.pos[tr.B.node] @ fr.up), fr)
+        if all(h is not None for h in hip_at):
+            hips_p = 0.5 * (hip_at[0][0] + hip_at[1][0])
+        else:
+            hips_p = toward_surface(body, sp, 0, -fr.forward, self.back)
+        hips = sk.add("hips", hips_p, None)
         parent = hips
         for k, x in enumerate(self.spine_fractions):
             parent = sk.add(f"spine_{k + 1:02d}", toward_surface(body, sp, sp.index_at(x), -fr.forward, self.back), parent)
@@ -155,27 +224,30 @@ class BipedTemplate(Template):
             sk.add("head_end", tr.neck.points[-1], head)
 
         used = set()
-        hips_p = sk.joints[hips]
+        top_p = body.pos[tr.E.node]
         for ln, w, sd in zip(tr.front, tr.E.limbs, side_of_pair(tr.front, body.pos[tr.E.node], fr)):
             used.add((tr.E.node, w))
-            root = ln.points[0]
-            j = sk.add(f"shoulder_{sd}", chest_p + 0.5 * (root - chest_p), chest)
-            j = sk.add(f"upper_arm_{sd}", root, j)
+            ball = _shoulder_joint(ln, top_p, fr)
+            j = sk.add(f"shoulder_{sd}", top_p + _CLAVICLE * (ball - top_p), chest)
+            j = sk.add(f"upper_arm_{sd}", ball, j)
             el = bend_fraction(ln, 0.3, 0.65, self.elbow_fraction)
             j = sk.add(f"forearm_{sd}", ln.at(el), j)
             j = sk.add(f"hand_{sd}", ln.at(bend_fraction(ln, max(el + 0.2, 0.7), 0.92, 0.82)), j)
             if self.end_joints:
                 sk.add(f"hand_end_{sd}", ln.points[-1], j)
-        for ln, w, sd in zip(tr.hind, tr.B.limbs, side_of_pair(tr.hind, body.pos[tr.B.node], fr)):
+        for ln, w, sd, ha in zip(tr.hind, tr.B.limbs, hind_sides, hip_at):
             used.add((tr.B.node, w))
-            root = ln.points[0]
-            rise = float((hips_p - root) @ fr.up) * fr.up
-            thigh_p = root + 0.6 * rise
+            if ha is None:    # no contour to measure the thigh by: above the crotch
+                root = ln.points[0]
+                rise = float((hips_p - root) @ fr.up) * fr.up
+                thigh_p, rest = root + 0.6 * rise, ln
+            else:
+                thigh_p, rest = ha
             j = sk.add(f"thigh_{sd}", thigh_p, hips)
             # the whole leg from the hip joint; the ankle first (where the foot turns forward),
             # then the knee: at a clear bend between them, else halfway (armour and clothes
             # make small wiggles that are no knee)
-            leg = line_from(thigh_p, ln)
+            leg = line_from(thigh_p, rest)
             an = bend_fraction(leg, 0.75, 0.95, 0.88)
             kn = bend_fraction(leg, 0.35 * an, 0.65 * an, self.knee_fraction * an, min_angle_deg=30.0)
             j = sk.add(f"shin_{sd}", leg.at(kn), j)

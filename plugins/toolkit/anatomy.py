@@ -522,3 +522,29 @@ class SkeletonBuilder:
 
         return Skeleton(np.array(self.joints), np.array(self.parents), tuple(self.names),
                         tuple(self.labels), template, info)
+
+
+# -- private helpers of the built-in templates (not part of the toolkit's versioned API) --
+
+def _limb_radius(line: Line, lo: float, hi: float) -> float | None:
+    """The limb's radius near its root: the median contour length (girth) of the samples at
+    fractions ``[lo, hi]`` of ``line``, over 2π; None when no sample there has a contour."""
+    if line.widths is None or line.total <= 0:
+        return None
+    f = line.length / line.total
+    ok = (f >= lo) & (f <= hi) & np.isfinite(line.widths) & (line.widths > 0)
+    if not ok.any():
+        return None
+    return float(np.median(line.widths[ok])) / (2 * np.pi)
+
+
+def _index_at_length(line: Line, s: float) -> int:
+    """The first sample at least ``s`` along ``line`` (its last sample if the line is shorter)."""
+    i = int(np.searchsorted(line.length, s, side="left"))
+    return min(i, len(line.points) - 1)
+
+
+def _line_from_index(line: Line, i: int) -> Line:
+    """``line`` from its sample ``i`` on, lengths measured from there."""
+    return Line(line.points[i:].copy(), line.length[i:] - line.length[i], list(line.arcs[i:]),
+                list(line.levels[i:]), None if line.widths is None else line.widths[i:].copy())
