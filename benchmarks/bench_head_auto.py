@@ -1,6 +1,7 @@
 """``--head auto`` on the dev meshes: the head, the up axis and the seconds, in many orientations.
 
     .venv/bin/python benchmarks/bench_head_auto.py [--rotations 34] [--meshes fox,horse] [--json out.json]
+        [--sheet docs/img/head_auto.png]
 
 Every mesh of ``../shared/data/meshes`` is turned by the 24 axis-aligned rotations (the proper
 signed permutation matrices) and by 10 random rotations (uniform, seed 0), and
@@ -182,11 +183,51 @@ def _file_up(runs) -> str:
     return f"{sum(scored) / len(scored):.0%}" if scored else "-"
 
 
+def tile(mesh, name: str, found: int, given: int, outcome: str, confidence: float):
+    """One mesh drawn from the front in its own up, the found head vertex (red) over the
+    manifest's (blue), captioned with the outcome; a PIL image."""
+    import tempfile
+
+    from PIL import Image
+    from skelframe.artifacts import Skeleton
+    from skelframe.tools.render import render_skeletons_compare
+
+    one = lambda v, n: Skeleton(mesh.vertices[[v]], [-1], names=[n])  # noqa: E731
+    word = {"right": "right", "abstain": "abstains", "wrong": "WRONG"}[outcome]
+    with tempfile.TemporaryDirectory() as d:
+        path = render_skeletons_compare(mesh, one(found, "found"), one(given, "given"), Path(d) / "t.png",
+                                        views=("front", "side"), size=(640, 360), up=UP[name],
+                                        labels=(f"found {found}", f"manifest {given}"),
+                                        title=f"{name}: {word} (confidence {confidence:.2f})")
+        im = Image.open(path)
+        im.load()
+    return im.convert("RGB")
+
+
+def contact_sheet(tiles, path: Path, columns: int = 3) -> Path:
+    """The tiles in rows of ``columns``, palette-quantised, written atomically to ``path``."""
+    from PIL import Image
+    from skelframe.atomic import atomic_path
+
+    w, h = tiles[0].size
+    rows = -(-len(tiles) // columns)
+    sheet = Image.new("RGB", (columns * w, rows * h), "white")
+    for i, t in enumerate(tiles):
+        sheet.paste(t, ((i % columns) * w, (i // columns) * h))
+    sheet = sheet.quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    with atomic_path(path, suffix=".png") as tmp:
+        sheet.save(tmp, format="PNG", optimize=True)
+    return path
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rotations", type=int, default=34, help="how many of the 34 rotations (identity first)")
     ap.add_argument("--meshes", default=None, help="comma-separated names (default: all)")
     ap.add_argument("--json", default=None, help="write every run here")
+    ap.add_argument("--sheet", default=None, metavar="PNG",
+                    help="draw every mesh in its own orientation with the head found (red) and the "
+                         "manifest's (blue) into one picture")
     args = ap.parse_args()
     heads = manifest_heads()
     names = sorted(p.stem for p in (SHARED / "meshes").glob("*.ply"))
@@ -197,6 +238,7 @@ def main() -> None:
     print(f"{len(names)} meshes x {len(Rs)} rotations; right = within {TOLERANCE:.0%} of the largest side; "
           f"thresholds: thickness {hf.MIN_THICKNESS}, confidence {hf.MIN_CONFIDENCE}")
     runs = []
+    tiles = []
     hdr = f"{'mesh':18s} {'kind':11s} {'n':>6s} {'right':>6s} {'strict':>6s} {'abst':>6s} {'wrong':>6s} {'up ok':>6s} {'file up':>7s} {'s/call':>7s}"
     print(hdr)
     all_names = sorted(p.stem for p in (SHARED / "meshes").glob("*.ply"))
@@ -230,6 +272,8 @@ def main() -> None:
             run["cands"]["right"] = [min(float(np.linalg.norm(V[cd["vertex"]] - q)) / mesh.scale for q in targets)
                                      <= TOLERANCE for cd in g.candidates]
             run["outcome"] = decide(run, hf.MIN_THICKNESS, hf.MIN_CONFIDENCE)
+            if ri == 0 and args.sheet:
+                tiles.append(tile(mesh, name, g.vertex, hv, run["outcome"], g.confidence))
             file_up = [a for a, e in (("Y", 1), ("Z", 2)) if np.allclose(up_true, np.eye(3)[e])]
             if file_up:
                 Vr = V @ R.T
@@ -285,6 +329,8 @@ def main() -> None:
               f"other half right {sr['right']:.0%} abstain {sr['abstain']:.0%} wrong {sr['wrong']:.0%}")
     if args.json:
         Path(args.json).write_text(json.dumps(runs, indent=1), encoding="utf-8")
+    if tiles:
+        print(f"sheet: {contact_sheet(tiles, Path(args.sheet))}")
 
 
 if __name__ == "__main__":
