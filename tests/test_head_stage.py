@@ -147,7 +147,9 @@ def test_batch_runs_auto_heads(tmp_path, capsys):
     with (out / "results.csv").open(newline="") as fh:
         rows = {r["asset"]: r for r in csv.DictReader(fh)}
     assert rows["fox"]["status"] == "ok", rows["fox"]
+    assert rows["fox"]["head"] == "auto" and rows["fox"]["head_vertex"] == "162"   # the vertex it found
     assert rows["ring"]["status"] == "error" and "head auto: the head is not clear" in rows["ring"]["error"]
+    assert rows["ring"]["head_vertex"] == ""
     assert code != 0
     assert json.loads((out / "fox" / "skeleton.json").read_text())["head"]["found"] is True
 

@@ -69,7 +69,7 @@ MARKER = ".skelframe-batch.json"
 #: the per-batch files in OUTDIR (an asset is never named like one of them)
 RESULTS_JSONL, RESULTS_CSV, INDEX_HTML = "results.jsonl", "results.csv", "index.html"
 #: the columns of results.csv before the timings (``time_<stage>``)
-RESULT_COLUMNS = ("asset", "path", "head", "status", "error", "template", "joints",
+RESULT_COLUMNS = ("asset", "path", "head", "head_vertex", "status", "error", "template", "joints",
                   "input_sha256", "config_sha256", "attempts", "resumed", "wall_seconds",
                   "peak_rss_mb")
 #: thread counts set in every worker's environment, before numpy, SciPy or open3d load
@@ -505,8 +505,9 @@ def run_task(task: dict) -> dict:
     row = {"status": "error", "error": None, "retry": False, "template": None, "joints": None,
            "timings": {}, "outputs": []}
     try:
-        result, files = _rig(task)
-        row.update(status="ok", template=result.skeleton.template, joints=int(result.skeleton.n_joints),
+        result, files, head = _rig(task)
+        row.update(status="ok", head_vertex=head,
+                   template=result.skeleton.template, joints=int(result.skeleton.n_joints),
                    timings=dict(result.timings), outputs=sorted(Path(f).name for f in files))
     except SkelframeError as exc:
         row["error"] = _one_line(str(exc))
@@ -524,7 +525,8 @@ def _one_line(text: str, limit: int = 500) -> str:
 
 
 def _rig(task: dict):
-    """The steps of ``skelframe run`` for one asset: config, mesh, head, run, export."""
+    """The steps of ``skelframe run`` for one asset: config, mesh, head, run, export; returns
+    the result, the files written and the head vertex the run started from."""
     from ..config import merge
     from ..meshio import load_mesh
     from ..picking import resolve_head, resolve_vertices
@@ -542,7 +544,9 @@ def _rig(task: dict):
         pipe = Pipeline(config, registry=pipe.registry)
     result = pipe.run(mesh, head, load_seconds=load_s)
     files = pipe.export(result, task["out"])
-    return result, files
+    if head == "auto":         # the vertex the run started from: the one the head stage found
+        head = result.info["head"]["vertex"]
+    return result, files, int(head)
 
 
 def _peak_rss_mb() -> float | None:
@@ -877,8 +881,8 @@ class _Interrupt:
 
 
 def _row(asset: Asset, input_sha: str | None, config_sha: str) -> dict:
-    return {"asset": asset.name, "path": asset.path, "head": asset.head, "status": "error",
-            "error": None, "template": None, "joints": None, "input_sha256": input_sha,
+    return {"asset": asset.name, "path": asset.path, "head": asset.head, "head_vertex": None,
+            "status": "error", "error": None, "template": None, "joints": None, "input_sha256": input_sha,
             "config_sha256": config_sha, "attempts": 0, "resumed": False, "wall_seconds": None,
             "peak_rss_mb": None, "timings": {}, "outputs": []}
 
@@ -1082,8 +1086,8 @@ def _run_jobs(assets, plans, opts: BatchOptions, runner, known) -> BatchResult:
                     if out.get("status") == "ok" or not opts.fail_fast:
                         refill()          # the next asset starts while this one is published
                     row = rows.get(job.index) or dict(order[job.index])
-                    row.update({k: out.get(k) for k in ("status", "error", "template", "joints",
-                                                        "peak_rss_mb")},
+                    row.update({k: out.get(k) for k in ("status", "error", "head_vertex", "template",
+                                                        "joints", "peak_rss_mb")},
                                timings=out.get("timings") or {}, outputs=out.get("outputs") or [],
                                attempts=job.attempt, wall_seconds=round(wall, 3))
                     if out.get("status") == "error" and out.get("retry") and job.attempt <= opts.retries:
