@@ -113,7 +113,7 @@ class Pipeline:
     >>> mesh = load_mesh("examples/fox/fox.ply")
     >>> result = Pipeline({"template": {"name": "none"}}).run(mesh, head=148)
     >>> result.skeleton.joints.shape
-    (28, 3)
+    (26, 3)
     >>> result.skeleton.template
     'none'
     """

@@ -116,7 +116,7 @@ def test_a_head_that_is_not_a_vertex_id_is_one_clear_error(fox, pipe, head):
 def test_integer_heads_run(fox, pipe, head):
     result = pipe.run(fox, head=head)
     assert result.endpoints.head == 148
-    assert result.skeleton.joints.shape == (28, 3)
+    assert result.skeleton.joints.shape == (26, 3)
 
 
 def test_a_head_out_of_range_is_still_its_own_error(fox, pipe):

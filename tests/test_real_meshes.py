@@ -17,11 +17,18 @@ def test_leaves_are_exactly_the_endpoints(load_shared, name):
     work = res.work_mesh
     if mesh.components[0] > 1:
         assert work is not mesh
-    want = {tuple(work.vertices[v]) for v in ep.all_vertices}
-    got = {tuple(sk.joints[i]) for i in sk.leaves}
+    # each leaf stands for one endpoint (its node's vertex); it sits at the centre of that
+    # limb's end cap, a limb's radius in from the vertex (tests/test_extremity_joints.py); a round
+    # head is all cap, its base at the neck: 13 % of the size on chill_octopus, 26 % on spot
+    roles = sk.info["roles"]
+    ends = list(sk.leaves)
     if sk.parents[0] == -1 and sk.labels[0] == "head":
-        got.add(tuple(sk.joints[0]))      # rooted at the head: the head is the root, not a leaf
-    assert got == want
+        ends.append(0)                    # rooted at the head: the head is the root, not a leaf
+    want = {int(v) for v in ep.all_vertices}
+    got = [roles[i]["vertex"] for i in ends]
+    assert sorted(got) == sorted(want)
+    for i, v in zip(ends, got):
+        assert np.linalg.norm(sk.joints[i] - work.vertices[v]) < 0.3 * work.scale
     info = res.graph.info["critical_points"]
     # the harmonic field has no extremum but the constrained vertices
     assert info["before"]["min"] + info["before"]["max"] == len(ep.all_vertices)

@@ -1,6 +1,10 @@
 """Embedder ``contour-centres`` (paper sections 3.1, 3.3 and 3.4).
 
-* Extremity nodes sit on their vertex.
+* Extremity nodes (the head's too) sit at the centre of their limb's end cap
+  (:func:`skelframe_plugins.lib.contours.cap_level`: the first contour from the tip whose
+  centre is a contour radius from it, one limb radius in from a rounded or flat end), and
+  their arc is subdivided up to that contour only; a pointed tip keeps its vertex. The tip
+  vertex of a flat foot moves across it when the head click moves, the cap does not.
 * An interior node ``V`` gets one *virtual node* per incident arc: the centre (Definition 7)
   of that arc's contour at ``f(V) ± ε``, taken in the limit ε → 0 (the contour of the arc's
   own piece of surface at the node's level, so no ε has to be tuned).
@@ -27,7 +31,7 @@ from skelframe.errors import StageError
 from skelframe.stages import Embedder
 
 from skelframe_plugins.toolkit.body_graph import analyse_graph, arc_end_level
-from skelframe_plugins.lib.contours import arc_centres
+from skelframe_plugins.lib.contours import arc_centres, cap_level
 
 __all__ = ["ContourCentresEmbedder", "embed_graph"]
 
@@ -86,6 +90,24 @@ def embed_graph(mesh, field, cg, root="pelvis", joints_per_arc=None, spacing="au
                if u in on_axis and frozenset((u, w)) not in axis_arcs}
     sym, cut = body.sym, body.cut
 
+    # -- extremities (the head too): at the centre of their end cap, the arc cut there -----
+    tip_pos: dict = {}
+    tip_level: dict = {}
+    for u in sorted(G.nodes):
+        if G.degree(u) != 1:
+            continue
+        (w,) = list(T.neighbors(u))
+        e = G.edges[arc_of[frozenset((u, w))]]
+        cap = cap_level(mesh, values, e, pos[u], arc_end_level(e, u), arc_end_level(e, w))
+        if cap is not None:
+            tip_level[u], tip_pos[u] = cap
+
+    def end_pos(u):
+        return tip_pos.get(u, pos[u])
+
+    def end_level(e, u):
+        return tip_level.get(u, arc_end_level(e, u))
+
     # -- root ---------------------------------------------------------------------------
     interior_axis = [u for u in axis if G.degree(u) > 1]
     if root == "head" or not interior_axis:
@@ -128,7 +150,7 @@ def embed_graph(mesh, field, cg, root="pelvis", joints_per_arc=None, spacing="au
         return len(joints) - 1
 
     nm, lb = node_name(root_node)
-    node_joint[root_node] = add(pos[root_node], -1, nm, lb, {"node": int(root_node), "vertex": int(G.nodes[root_node]["vertex"])})
+    node_joint[root_node] = add(end_pos(root_node), -1, nm, lb, {"node": int(root_node), "vertex": int(G.nodes[root_node]["vertex"])})
     order = list(nx.bfs_edges(T, root_node, sort_neighbors=lambda ns: sorted(ns, key=lambda w: (f[w], w))))
     for u, w in order:
         uk, wk = u, w
@@ -137,11 +159,11 @@ def embed_graph(mesh, field, cg, root="pelvis", joints_per_arc=None, spacing="au
         if (u, w) in virtual:
             parent = add(virtual[(u, w)], parent, f"{names[node_joint[u]]}_to_{len(joints):03d}", "virtual",
                          {"node": int(u), "toward": int(w)})
-        f0 = arc_end_level(e, u)
-        f1 = arc_end_level(e, w)
+        f0 = end_level(e, u)
+        f1 = end_level(e, w)
         # chain between the two ends
-        start = virtual.get((u, w), pos[u])
-        end = virtual.get((w, u), pos[w])
+        start = virtual.get((u, w), end_pos(u))
+        end = virtual.get((w, u), end_pos(w))
         if joints_per_arc is not None:
             count = int(joints_per_arc)
         else:
@@ -159,7 +181,7 @@ def embed_graph(mesh, field, cg, root="pelvis", joints_per_arc=None, spacing="au
             parent = add(virtual[(w, u)], parent, f"virtual_{len(joints):03d}", "virtual",
                          {"node": int(w), "toward": int(u)})
         nm, lb = node_name(w)
-        node_joint[w] = add(pos[w], parent, nm, lb, {"node": int(w), "vertex": int(G.nodes[w]["vertex"])})
+        node_joint[w] = add(end_pos(w), parent, nm, lb, {"node": int(w), "vertex": int(G.nodes[w]["vertex"])})
 
     # stable, readable names for joints named by index
     names = [n if not n.startswith(("arc_", "virtual_")) and "_to_" not in n else f"{labels[i]}_{i:03d}"

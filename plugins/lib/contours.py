@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["contour_segments", "contour_centre", "arc_centres", "level_segments"]
+__all__ = ["contour_segments", "contour_centre", "arc_centres", "level_segments", "cap_level"]
 
 
 def level_segments(vertices: np.ndarray, faces: np.ndarray, values: np.ndarray,
@@ -143,3 +143,66 @@ def arc_centres(mesh, values, arc: dict, levels) -> tuple[np.ndarray, np.ndarray
     levels = np.asarray(levels, dtype=np.float64).reshape(-1)
     lev, p0, p1 = level_segments(mesh.vertices, mesh.faces, values, arc["tris"], arc["span"], levels)
     return _centres(lev, p0, p1, len(levels))
+
+
+def cap_level(mesh, values, arc: dict, tip: np.ndarray, f_tip: float, f_other: float,
+              iterations: int = 30):
+    """Where a limb's end cap stops: the first contour, coming from the tip, one radius from it.
+
+    Near a limb's tip the contours are small loops around the tip vertex (their centre is
+    nearer the tip than their radius); further in, they are cross-sections of the limb. The
+    cap ends at the first level ``t`` where the contour's centre is as far from the tip as
+    the contour's radius (its length over 2π): one limb radius in from a rounded or flat
+    end, the centre of the hemisphere that caps a cylinder. A pointed tip (a cone sharper
+    than 90°, whose first contours are already farther from the tip than they are wide) has
+    no cap; neither has a stub shorter than its radius.
+
+    Parameters
+    ----------
+    mesh : skelframe.artifacts.Mesh
+    values : (n,) float64
+    arc : dict
+        The leaf's arc (``tris``, ``span``).
+    tip : (3,) float64
+        The leaf's vertex.
+    f_tip, f_other : float
+        The arc's levels at the leaf and at its other end.
+    iterations : int, optional
+        Bisection steps inside the first bracketing interval of the scan.
+
+    Returns
+    -------
+    (level, centre) : (float, (3,) float64), or None when the tip has no cap.
+    """
+    tip = np.asarray(tip, dtype=np.float64)
+    span = float(f_other) - float(f_tip)
+    if not span != 0:
+        return None
+    # fractions of the arc from the tip: dense near it (the field changes fastest around
+    # the tip vertex) and even along the rest
+    u = np.unique(np.concatenate([np.logspace(-5, 0, 41), np.linspace(0, 1, 41)[1:]]))
+    u = u[(u > 0) & (u < 1)]
+
+    def gap(levels):
+        c, ln = arc_centres(mesh, values, arc, levels)
+        g = np.linalg.norm(c - tip, axis=1) - ln / (2 * np.pi)
+        return np.where(ln > 0, g, np.nan), c
+
+    g, c = gap(f_tip + span * u)
+    ok = np.flatnonzero(np.isfinite(g))
+    if len(ok) == 0 or g[ok[0]] >= 0:
+        return None                      # pointed tip
+    after = ok[g[ok] >= 0]
+    if len(after) == 0:
+        return None                      # no contour a radius away: a stub
+    k = int(after[0])
+    lo_u = float(u[ok[ok < k][-1]])      # last sample still inside the cap
+    hi_u, best = float(u[k]), c[k]
+    for _ in range(iterations):
+        mid = 0.5 * (lo_u + hi_u)
+        gm, cm = gap(np.array([f_tip + span * mid]))
+        if np.isfinite(gm[0]) and gm[0] >= 0:
+            hi_u, best = mid, cm[0]
+        else:
+            lo_u = mid
+    return float(f_tip + span * hi_u), np.asarray(best, dtype=np.float64)

@@ -13,7 +13,8 @@ import numpy as np
 from skelframe.errors import StageError
 
 from skelframe_plugins.toolkit.anatomy import BodyFrame, Line, SkeletonBuilder, find_girdles, limb_line, sample_path, toward_surface
-from skelframe_plugins.toolkit.body_graph import BodyGraph
+from skelframe_plugins.toolkit.body_graph import BodyGraph, arc_end_level
+from skelframe_plugins.lib.contours import cap_level
 
 __all__ = ["Trunk", "side_of_pair", "line_from", "add_chain", "add_tail", "add_extras"]
 
@@ -72,6 +73,9 @@ class Trunk:
         self.tail_path = ax[iB:] if iB < len(ax) - 1 else None
         self.front = [limb_line(body, self.E.node, w) for w in self.E.limbs]
         self.hind = [limb_line(body, self.B.node, w) for w in self.B.limbs]
+        # a limb's last joint (toe, hand_end) at the centre of its end cap, not on the tip vertex
+        self.front = [_cut_at_cap(body, ln) for ln in self.front]
+        self.hind = [_cut_at_cap(body, ln) for ln in self.hind]
 
     def down(self) -> np.ndarray:
         """The mean direction of the four limbs, from girdle to tip (down, for a standing animal).
@@ -84,6 +88,47 @@ class Trunk:
         """
         v = [ln.points[-1] - ln.points[0] for ln in self.front + self.hind]
         return np.mean(v, axis=0)
+
+
+def _cut_at_cap(body: BodyGraph, line: Line) -> Line:
+    """``line`` ending at the centre of its tip's end cap instead of on the tip vertex.
+
+    The tip vertex is the farthest point of a flat foot or a blunt hand from the head, and
+    moves across it when the head click moves; the cap's centre
+    (:func:`skelframe_plugins.lib.contours.cap_level`, one limb radius in from a rounded or
+    flat end, where artists put a toe joint) depends on the limb's shape. The samples past
+    the cap's contour are moved onto its centre; the lengths stay those of the whole limb,
+    so a fraction of the line means what it meant before (a joint at 97 % of a leg lands
+    on the cap's centre), and ``length`` no longer adds up along the moved samples.
+
+    Parameters
+    ----------
+    body : BodyGraph
+    line : Line
+        A limb's line, ending at a leaf (:func:`limb_line`); any other line is returned as is.
+
+    Returns
+    -------
+    Line
+        A new line with as many samples (``line`` itself when the tip has no cap: a pointed
+        tip or a stub).
+    """
+    a, b = line.arcs[-1]
+    if not body.is_leaf(b) or b == body.head:
+        return line
+    e = body.arc(a, b)
+    f_tip = arc_end_level(e, b)
+    cap = cap_level(body.mesh, body.values, e, body.pos[b], f_tip, arc_end_level(e, a))
+    if cap is None:
+        return line
+    t, c = cap
+    past = np.array([line.arcs[i] == (a, b) and abs(line.levels[i] - f_tip) <= abs(t - f_tip)
+                     for i in range(len(line.points))])
+    past[-1] = True
+    P = line.points.copy()
+    P[past] = c
+    return Line(P, line.length.copy(), list(line.arcs), list(line.levels),
+                None if line.widths is None else line.widths.copy())
 
 
 def side_of_pair(lines: list[Line], origin: np.ndarray, frame: BodyFrame) -> list[str]:
