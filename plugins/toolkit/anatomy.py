@@ -292,11 +292,32 @@ class Girdle:
     extra: list            # other off-axis neighbours (a tail, ears ...)
 
 
+def _pair_of_three(body: BodyGraph, u, members) -> list:
+    """The mirror pair among three like branches of node ``u``: two hind legs and a tail of
+    about their length, two arms and a head. A bilateral body has one part on its mirror
+    plane, and a point on that plane is equidistant from two mirror-image points; so the
+    midline branch is the one whose tip is the most nearly equidistant from the other two
+    tips (relative to their distance apart), and the pair is the other two. Only on a body
+    without four or more like branches at any node: those show a radial body (an octopus, a
+    spider's legs), whose classes of three are arms, not a pair and a midline part."""
+    tips = {w: body.pos[body.farthest_leaf_path(u, w)[-1]] for w in members}
+
+    def asymmetry(m):
+        a, b = (w for w in members if w != m)
+        gap = float(np.linalg.norm(tips[a] - tips[b])) or 1.0
+        return abs(float(np.linalg.norm(tips[m] - tips[a]) - np.linalg.norm(tips[m] - tips[b]))) / gap
+
+    mid = min(members, key=lambda m: (asymmetry(m), m))
+    return sorted(w for w in members if w != mid)
+
+
 def find_girdles(body: BodyGraph) -> list[Girdle]:
     """The axis nodes where the symmetry search found a pair of like branches, from the head.
 
-    The pair is the class of two members with the longest extent; other off-axis branches
-    of the node are kept as ``extra``. For a biped or a quadruped the last two girdles are
+    The pair is the class of two members with the longest extent; a class of three like
+    branches is a pair and a midline part (:func:`_pair_of_three`: two hind legs and a tail)
+    unless the body shows four or more like branches at a node (a radial body).
+    Other off-axis branches of the node are kept as ``extra``. For a biped or a quadruped the last two girdles are
     the shoulders ``E`` and the pelvis ``B``.
 
     Parameters
@@ -317,6 +338,8 @@ def find_girdles(body: BodyGraph) -> list[Girdle]:
         if u not in body.T:
             continue
         pairs = [c for c in step.get("classes", []) if len(c) == 2]
+        if body.sym["radial"]["size"] <= 3:     # not where four or more like arms show a radial body
+            pairs += [_pair_of_three(body, u, c) for c in step.get("classes", []) if len(c) == 3]
         if not pairs:
             continue
         def extent(c):
