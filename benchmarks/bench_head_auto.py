@@ -177,6 +177,21 @@ def choose_rules(runs):
     return best[1], best[2]
 
 
+def split_half(runs, choose_fn, shares_fn, describe) -> None:
+    """Print what ``choose_fn`` picks on each half of the meshes (even and odd index in sorted
+    order) and the right / abstain / wrong shares ``shares_fn`` gives on both halves."""
+    for half, other in ((0, 1), (1, 0)):
+        pick = [r for r in runs if r["index"] % 2 == half]
+        rep = [r for r in runs if r["index"] % 2 == other]
+        if not pick or not rep:
+            continue
+        values = choose_fn(pick)
+        sp, sr = shares_fn(pick, *values), shares_fn(rep, *values)
+        print(f"  chosen on {'even' if half == 0 else 'odd'}: {describe(*values)} -> "
+              f"choosing half right {sp['right']:.0%} abstain {sp['abstain']:.0%} wrong {sp['wrong']:.0%}; "
+              f"other half right {sr['right']:.0%} abstain {sr['abstain']:.0%} wrong {sr['wrong']:.0%}")
+
+
 def _file_up(runs) -> str:
     """The share of runs whose file up axis is right, among those where it can be scored."""
     scored = [r["file_up_right"] for r in runs if "file_up_right" in r]
@@ -305,28 +320,10 @@ def main() -> None:
     if big:
         print(f"seconds per call on the three largest meshes: max {max(r['seconds'] for r in big):.3f}")
     print("split-half thresholds (chosen on one half of the meshes in sorted order, reported on the other):")
-    for half, other in ((0, 1), (1, 0)):
-        pick = [r for r in runs if r["index"] % 2 == half]
-        rep = [r for r in runs if r["index"] % 2 == other]
-        if not pick or not rep:
-            continue
-        t, cthr = choose(pick)
-        sp, sr = shares(pick, t, cthr), shares(rep, t, cthr)
-        print(f"  chosen on {'even' if half == 0 else 'odd'}: thickness >= {t:.2f}, confidence >= {cthr:.2f} -> "
-              f"choosing half right {sp['right']:.0%} abstain {sp['abstain']:.0%} wrong {sp['wrong']:.0%}; "
-              f"other half right {sr['right']:.0%} abstain {sr['abstain']:.0%} wrong {sr['wrong']:.0%}")
+    split_half(runs, choose, shares, lambda t, c: f"thickness >= {t:.2f}, confidence >= {c:.2f}")
     print(f"split-half rule numbers (bump persistence, default {hf.BUMP_PERSISTENCE}; leg length, default "
           f"{hf.LEG_LENGTH}; 9 = no arthropod test):")
-    for half, other in ((0, 1), (1, 0)):
-        pick = [r for r in runs if r["index"] % 2 == half]
-        rep = [r for r in runs if r["index"] % 2 == other]
-        if not pick or not rep:
-            continue
-        b, l = choose_rules(pick)
-        sp, sr = rule_shares(pick, b, l), rule_shares(rep, b, l)
-        print(f"  chosen on {'even' if half == 0 else 'odd'}: bump persistence >= {b:.2f}, legs >= {l:.1f} -> "
-              f"choosing half right {sp['right']:.0%} abstain {sp['abstain']:.0%} wrong {sp['wrong']:.0%}; "
-              f"other half right {sr['right']:.0%} abstain {sr['abstain']:.0%} wrong {sr['wrong']:.0%}")
+    split_half(runs, choose_rules, rule_shares, lambda b, l: f"bump persistence >= {b:.2f}, legs >= {l:.1f}")
     if args.json:
         Path(args.json).write_text(json.dumps(runs, indent=1), encoding="utf-8")
     if tiles:
