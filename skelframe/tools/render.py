@@ -158,11 +158,23 @@ def _head_point(skeletons) -> np.ndarray | None:
     return None
 
 
+#: vertices the floor test looks at, at most (an even subsample of a bigger mesh)
+FLOOR_SAMPLE = 50_000
+
+
 def _floor_leaf_ids(mesh: Mesh, sk: Skeleton, u: np.ndarray) -> np.ndarray:
-    """(k,) leaf joints within 5 % of the scale of the mesh's lowest point along ``u``."""
+    """(k,) leaf joints within 5 % of the scale of the mesh's lowest point along ``u``, plus
+    their own depth inside the surface: a leaf joint at the centre of a foot's end cap sits a
+    foot's radius above the sole, its distance to the nearest surface point."""
     leaves = sk.leaves
-    floor = float((np.asarray(mesh.vertices) @ u).min())
-    return leaves[(sk.joints[leaves] @ u) - floor <= 0.05 * mesh.scale]
+    if len(leaves) == 0:
+        return leaves
+    V = np.asarray(mesh.vertices)
+    V = V[::max(1, -(-len(V) // FLOOR_SAMPLE))]
+    floor = float((V @ u).min())
+    P = sk.joints[leaves]
+    depth = np.array([float(np.sqrt(np.min(np.einsum("ij,ij->i", V - p, V - p)))) for p in P])
+    return leaves[(P @ u) - floor <= depth + 0.05 * mesh.scale]
 
 
 def _skeleton_floor_up(mesh: Mesh, sk: Skeleton) -> np.ndarray | None:
