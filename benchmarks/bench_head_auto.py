@@ -126,22 +126,37 @@ def decide(run: dict, min_thickness: float, min_confidence: float) -> str:
     return "right" if run["right"] else "wrong"
 
 
-def shares(runs, t, c):
-    d = [decide(r, t, c) for r in runs]
+def _shares(outcomes) -> dict:
+    """The share of each outcome ("right", "abstain", "wrong") among ``outcomes``."""
+    d = list(outcomes)
     n = max(len(d), 1)
     return {k: d.count(k) / n for k in ("right", "abstain", "wrong")}
 
 
+def _best(runs, grid, shares_fn, tiebreak):
+    """The pair of ``grid`` whose shares maximise right with wrong <= 3 % (or, when none
+    keeps wrong that low, minimise wrong); ties by ``tiebreak(pair)``, then grid order."""
+    best = None
+    for a, b in grid:
+        s = shares_fn(runs, a, b)
+        ok = s["wrong"] <= MAX_WRONG
+        key = (ok, s["right"] if ok else -s["wrong"], *tiebreak(a, b))
+        if best is None or key > best[0]:
+            best = (key, float(a), float(b))
+    return best[1], best[2]
+
+
+THRESHOLD_GRID = [(t, c) for t in np.round(np.arange(0.0, 0.161, 0.01), 3)
+                  for c in np.round(np.arange(0.0, 0.951, 0.05), 3)]
+
+
+def shares(runs, t, c):
+    return _shares(decide(r, t, c) for r in runs)
+
+
 def choose(runs):
     """The (thickness, confidence) thresholds that maximise right with wrong <= 3 %."""
-    best = None
-    for t in np.round(np.arange(0.0, 0.161, 0.01), 3):
-        for c in np.round(np.arange(0.0, 0.951, 0.05), 3):
-            s = shares(runs, t, c)
-            key = (s["wrong"] <= MAX_WRONG, s["right"] if s["wrong"] <= MAX_WRONG else -s["wrong"], -t, -c)
-            if best is None or key > best[0]:
-                best = (key, float(t), float(c))
-    return best[1], best[2]
+    return _best(runs, THRESHOLD_GRID, shares, lambda t, c: (-t, -c))
 
 
 def redecide(run: dict, bump: float, legs: float) -> str:
@@ -161,20 +176,12 @@ RULE_GRID = [(b, l) for b in np.round(np.arange(0.0, 0.51, 0.05), 2) for l in (0
 
 
 def rule_shares(runs, b, l):
-    d = [redecide(r, b, l) for r in runs]
-    n = max(len(d), 1)
-    return {k: d.count(k) / n for k in ("right", "abstain", "wrong")}
+    return _shares(redecide(r, b, l) for r in runs)
 
 
 def choose_rules(runs):
     """The (bump persistence, leg length) that maximise right with wrong <= 3 %."""
-    best = None
-    for b, l in RULE_GRID:
-        s = rule_shares(runs, b, l)
-        key = (s["wrong"] <= MAX_WRONG, s["right"] if s["wrong"] <= MAX_WRONG else -s["wrong"], -b, l)
-        if best is None or key > best[0]:
-            best = (key, float(b), float(l))
-    return best[1], best[2]
+    return _best(runs, RULE_GRID, rule_shares, lambda b, l: (-b, l))
 
 
 def split_half(runs, choose_fn, shares_fn, describe) -> None:

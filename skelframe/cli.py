@@ -154,7 +154,7 @@ def _cmd_run(args) -> int:
 
     from .config import apply_overrides, load_config, merge
     from .meshio import load_mesh
-    from .picking import resolve_head, resolve_vertices
+    from .picking import named_endpoints, resolve_head
     from .pipeline import Pipeline, ensure_writable_dir
     from .progress import Progress
     from .outputs import check_outdir
@@ -184,9 +184,7 @@ def _cmd_run(args) -> int:
     load_s = time.perf_counter() - t0
     head = resolve_head(mesh, args.head)
     if given:
-        verts = resolve_vertices(mesh, args.endpoints)
-        config = merge(pipe.config, {"endpoints": {"name": pipe.registry.vertex_detector(), "vertices": verts}})
-        pipe = Pipeline(config, registry=pipe.registry)
+        pipe = Pipeline(named_endpoints(pipe.config, mesh, args.endpoints, pipe.registry), registry=pipe.registry)
     progress.say(f"{mesh.path}: {mesh.n_vertices} vertices, {mesh.n_faces} faces; head {head}")
     result = pipe.run(mesh, head, progress=progress, load_seconds=load_s)
     _say_head(result.info.get("head"))

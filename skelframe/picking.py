@@ -6,7 +6,8 @@ import numpy as np
 from .artifacts import Mesh
 from .errors import SkelframeError
 
-__all__ = ["resolve_vertex", "resolve_vertices", "nearest_vertex", "MAX_SNAP_FRACTION"]
+__all__ = ["resolve_vertex", "resolve_head", "resolve_vertices", "named_endpoints", "nearest_vertex",
+           "MAX_SNAP_FRACTION"]
 
 #: a point further than this fraction of the bounding-box diagonal from every vertex is refused
 MAX_SNAP_FRACTION = 0.05
@@ -55,6 +56,18 @@ def resolve_head(mesh: Mesh, spec: str) -> int | str:
     if str(spec).strip().lower() == "auto":
         return "auto"
     return resolve_vertex(mesh, spec, "head")
+
+
+def named_endpoints(config: dict, mesh: Mesh, spec: str | None, registry) -> dict:
+    """``config`` with the endpoints ``--endpoints SPEC`` names, for ``mesh``: the registry's
+    vertex detector and the vertices of ``spec`` (:func:`resolve_vertices`); ``config``
+    itself when ``spec`` is None or ``"auto"``."""
+    if spec is None or spec.strip() == "auto":
+        return config
+    from .config import merge
+
+    verts = resolve_vertices(mesh, spec)
+    return merge(config, {"endpoints": {"name": registry.vertex_detector(), "vertices": verts}})
 
 
 def resolve_vertices(mesh: Mesh, spec: str, what: str = "endpoint") -> list[int]:

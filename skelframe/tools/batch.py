@@ -527,9 +527,8 @@ def _one_line(text: str, limit: int = 500) -> str:
 def _rig(task: dict):
     """The steps of ``skelframe run`` for one asset: config, mesh, head, run, export; returns
     the result, the files written and the head vertex the run started from."""
-    from ..config import merge
     from ..meshio import load_mesh
-    from ..picking import resolve_head, resolve_vertices
+    from ..picking import named_endpoints, resolve_head
     from ..pipeline import Pipeline
 
     pipe = Pipeline(task["config"])
@@ -539,9 +538,7 @@ def _rig(task: dict):
     head = resolve_head(mesh, task["head"])
     spec = task.get("endpoints")
     if spec is not None and spec.strip() != "auto":
-        verts = resolve_vertices(mesh, spec)
-        config = merge(pipe.config, {"endpoints": {"name": pipe.registry.vertex_detector(), "vertices": verts}})
-        pipe = Pipeline(config, registry=pipe.registry)
+        pipe = Pipeline(named_endpoints(pipe.config, mesh, spec, pipe.registry), registry=pipe.registry)
     result = pipe.run(mesh, head, load_seconds=load_s)
     files = pipe.export(result, task["out"])
     if head == "auto":         # the vertex the run started from: the one the head stage found

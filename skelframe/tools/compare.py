@@ -882,6 +882,22 @@ def _plural(n: int, word: str) -> str:
     return f"{n} {word}{'' if n == 1 else 's'}"
 
 
+def _mesh_and_head(args, base: dict, registry):
+    """The mesh of ``args.mesh`` and the seconds reading it took, its head vertex
+    (``--head``; ``auto`` found once, so that every variant starts from the same head) and
+    ``base`` with the endpoints ``--endpoints`` names."""
+    from ..meshio import load_mesh
+    from ..picking import named_endpoints, resolve_head
+
+    t0 = time.perf_counter()
+    mesh = load_mesh(args.mesh)
+    load_s = time.perf_counter() - t0
+    head = resolve_head(mesh, args.head)
+    if head == "auto":
+        head = _found_head(mesh, base, registry)
+    return mesh, load_s, head, named_endpoints(base, mesh, args.endpoints, registry)
+
+
 def _found_head(mesh, base: dict, registry) -> int:
     """``--head auto``: the ``head`` stage of the base config finds it (or the comparison
     stops with its reason); the vertex is printed."""
@@ -913,8 +929,6 @@ def _command_line(args) -> str:
 def run_from_args(args) -> int:
     """``skelframe compare``: check every input, run the variants, print where the report is."""
     from .evaluation import read_skeleton
-    from ..meshio import load_mesh
-    from ..picking import resolve_head, resolve_vertices
     from ..pipeline import ensure_writable_dir
 
     if getattr(args, "skinning", None) is not None:
@@ -930,15 +944,7 @@ def run_from_args(args) -> int:
     truth = read_skeleton(args.truth) if args.truth else None
     out = Path(args.out)
     ensure_writable_dir(out, create=False)    # made when the work starts, after the checks
-    t0 = time.perf_counter()
-    mesh = load_mesh(args.mesh)
-    load_s = time.perf_counter() - t0
-    head = resolve_head(mesh, args.head)
-    if head == "auto":     # found once, so that every variant starts from the same head
-        head = _found_head(mesh, base, registry)
-    if args.endpoints is not None and args.endpoints.strip() != "auto":
-        verts = resolve_vertices(mesh, args.endpoints)
-        base = merge(base, {"endpoints": {"name": registry.vertex_detector(), "vertices": verts}})
+    mesh, load_s, head, base = _mesh_and_head(args, base, registry)
     progress = Progress()
     progress.say(f"{mesh.path}: {mesh.n_vertices} vertices, {mesh.n_faces} faces; head {head}; "
                  f"{_plural(len(variants), 'variant')}")

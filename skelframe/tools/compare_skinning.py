@@ -39,7 +39,7 @@ from ..errors import ConfigError, SkelframeError
 from ..jsonable import to_jsonable
 from ..progress import Progress
 from ..registry import Registry, get_registry
-from .compare import (PICTURE_FACES, PICTURE_SIZE, PICTURE_VIEWS, CompareResult, _StageTracker, _found_head,
+from .compare import (PICTURE_FACES, PICTURE_SIZE, PICTURE_VIEWS, CompareResult, _StageTracker, _mesh_and_head,
                       _base_config, _command_line, _fmt, _img, _one_line, _page, _page_title,
                       _plural, _publish, _slug, _td)
 
@@ -556,8 +556,6 @@ def _run_skinning_from_args(args) -> int:
     """``skelframe compare --skinning``: check every input, skin, print where the report is."""
     from .evaluation import read_skeleton
     from .skin_scores import read_skin
-    from ..meshio import load_mesh
-    from ..picking import resolve_head, resolve_vertices
     from ..pipeline import Pipeline, ensure_writable_dir
 
     registry = get_registry()
@@ -573,15 +571,7 @@ def _run_skinning_from_args(args) -> int:
         raise ConfigError("--truth-skin needs --truth: the artist's skeleton its joints belong to")
     out = Path(args.out)
     ensure_writable_dir(out, create=False)    # made when the work starts, after the checks
-    t0 = time.perf_counter()
-    mesh = load_mesh(args.mesh)
-    load_s = time.perf_counter() - t0
-    head = resolve_head(mesh, args.head)
-    if head == "auto":     # found once, so that every variant starts from the same head
-        head = _found_head(mesh, base, registry)
-    if args.endpoints is not None and args.endpoints.strip() != "auto":
-        verts = resolve_vertices(mesh, args.endpoints)
-        base = merge(base, {"endpoints": {"name": registry.vertex_detector(), "vertices": verts}})
+    mesh, load_s, head, base = _mesh_and_head(args, base, registry)
     truth_skin = read_skin(skin_path, truth, mesh.n_vertices) if skin_path is not None else None
     progress = Progress()
     progress.say(f"{mesh.path}: {mesh.n_vertices} vertices, {mesh.n_faces} faces; head {head}; "
