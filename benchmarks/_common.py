@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import os
 import platform
+import re
 import time
 from pathlib import Path
 
@@ -11,6 +12,19 @@ SHARED = Path(os.environ.get("SKELFRAME_SHARED_DATA", ROOT.parent / "shared" / "
 #: head vertices from ../shared/data/MANIFEST.md
 HEADS = {"fox": 148, "flamingo": 118, "rignet_2982": 483, "spot": 1487, "homer": 3026,
          "horse": 11141, "tosca_gorilla": 12771, "brainstem": 16783}
+
+
+def manifest_rows(rigged_only: bool = False) -> dict:
+    """name -> {"kind", "head", "rigged"} of every mesh of ``MANIFEST.md`` (every table), or of
+    the rigged ones (an artist's skeleton) with ``rigged_only``."""
+    rows = {}
+    for line in (SHARED / "MANIFEST.md").read_text(encoding="utf-8").splitlines():
+        c = [x.strip() for x in line.strip().strip("|").split("|")]
+        if line.startswith("|") and len(c) > 7 and re.fullmatch(r"\d+", c[6]):
+            rigged = c[5].startswith("yes")
+            if rigged or not rigged_only:
+                rows[c[0]] = {"head": int(c[6]), "kind": c[1], "rigged": rigged}
+    return rows
 
 
 def cpu_name() -> str:

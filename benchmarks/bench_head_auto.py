@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import SHARED, cpu_name, host_speed  # noqa: E402
+from _common import SHARED, cpu_name, host_speed, manifest_rows  # noqa: E402
 
 from skelframe.meshio import load_mesh  # noqa: E402
 from skelframe_plugins.lib import head_finder as hf  # noqa: E402
@@ -79,12 +79,7 @@ MAX_WRONG = 0.03
 
 def manifest_heads() -> dict:
     """name -> (kind, head vertex) from every table of MANIFEST.md."""
-    out = {}
-    for line in (SHARED / "MANIFEST.md").read_text(encoding="utf-8").splitlines():
-        cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if line.startswith("|") and len(cells) > 6 and re.fullmatch(r"\d+", cells[6] or ""):
-            out[cells[0]] = (cells[1], int(cells[6]))
-    return out
+    return {name: (r["kind"], r["head"]) for name, r in manifest_rows().items()}
 
 
 def artist_head(name: str):

@@ -50,7 +50,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import sys
 import tempfile
 import time
@@ -59,22 +58,12 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import SHARED, cpu_name, host_speed  # noqa: E402
+from _common import SHARED, cpu_name, host_speed, manifest_rows  # noqa: E402
 
 #: the share of the model's size within which every joint must stay
 TARGET = 2.0
 #: meshes with fewer vertices than this count as low-poly in the summary
 LOW_POLY = 1000
-
-
-def manifest_rows() -> dict:
-    """name -> {"kind", "head"} of every mesh in MANIFEST.md (every table, rigged or not)."""
-    rows = {}
-    for line in (SHARED / "MANIFEST.md").read_text(encoding="utf-8").splitlines():
-        c = [x.strip() for x in line.strip().strip("|").split("|")]
-        if line.startswith("|") and len(c) > 7 and re.fullmatch(r"\d+", c[6]):
-            rows[c[0]] = {"head": int(c[6]), "kind": c[1]}
-    return rows
 
 
 # ---------------------------------------------------------------------------------------

@@ -20,12 +20,13 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-SHARED = Path(os.environ.get("SKELFRAME_SHARED_DATA", ROOT.parent / "shared" / "data"))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import ROOT, SHARED, manifest_rows  # noqa: E402
 
 
 def heads() -> dict:
@@ -35,12 +36,7 @@ def heads() -> dict:
 
 def manifest() -> dict:
     """name -> {"head", "kind"} of every rigged model in MANIFEST.md."""
-    rows = {}
-    for line in (SHARED / "MANIFEST.md").read_text().splitlines():
-        c = [x.strip() for x in line.strip().strip("|").split("|")]
-        if len(c) > 7 and re.fullmatch(r"\d+", c[6]) and c[5].startswith("yes"):
-            rows[c[0]] = {"head": int(c[6]), "kind": c[1]}
-    return rows
+    return {n: {"head": r["head"], "kind": r["kind"]} for n, r in manifest_rows(rigged_only=True).items()}
 
 
 def expected_template(kind: str) -> str:
