@@ -41,7 +41,7 @@ import scipy.sparse as sp
 from skelframe.errors import StageError
 from skelframe_plugins.lib.distances import point_segment_distances
 
-__all__ = ["BoneTable", "bone_table", "deforming_joints", "nearest_bones", "rigid_joint", "one_hot", "barycentric_mass",
+__all__ = ["BoneTable", "bone_table", "empty_weights", "deforming_joints", "nearest_bones", "rigid_joint", "one_hot", "barycentric_mass",
            "segment_visibility", "nearest_visible_bones", "adopt_orphans", "heat_weights", "limit_influences",
            "check_skinning_inputs", "CHUNK"]
 
@@ -385,6 +385,32 @@ def adopt_orphans(points: np.ndarray, table: BoneTable, visible, dist: np.ndarra
     return np.asarray(extra_r, dtype=np.int64), np.asarray(extra_b, dtype=np.int64)
 
 
+def empty_weights(points: np.ndarray, table: BoneTable, info: dict) -> tuple[np.ndarray, dict]:
+    """The start of every smooth skinning method: zero weights, and the cases with nothing to
+    solve done already (no vertex; no bone, where every vertex follows its joint rigidly).
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    table : BoneTable
+    info : dict
+        The method's report, with a ``rigid_vertices`` count to fill.
+
+    Returns
+    -------
+    W : (n, j) float64
+        Zeros, or one-hot rows when ``table`` has no bone.
+    info : dict
+        ``info``, with ``rigid_vertices = n`` when ``table`` has no bone.
+    """
+    n = len(points)
+    W = np.zeros((n, table.n_joints))
+    if n and table.n_bones == 0:
+        W[np.arange(n), rigid_joint(points, table)] = 1.0
+        info["rigid_vertices"] = n
+    return W, info
+
+
 def heat_weights(L: sp.spmatrix, mass: np.ndarray, points: np.ndarray, table: BoneTable, visible,
                  components: tuple[int, np.ndarray], *, c: float = 1.0, solver: str = "auto",
                  min_distance: float | None = None):
@@ -455,14 +481,9 @@ def heat_weights(L: sp.spmatrix, mass: np.ndarray, points: np.ndarray, table: Bo
 
     points = np.asarray(points, dtype=np.float64)
     n, j = len(points), table.n_joints
-    W = np.zeros((n, j))
-    info = {"rigid_vertices": 0, "rigid_components": 0, "unseen_vertices": 0, "solved_joints": 0,
-            "adopted": 0}
-    if n == 0:
-        return W, info
-    if table.n_bones == 0:
-        W[np.arange(n), rigid_joint(points, table)] = 1.0
-        info["rigid_vertices"] = n
+    W, info = empty_weights(points, table, {"rigid_vertices": 0, "rigid_components": 0,
+                                            "unseen_vertices": 0, "solved_joints": 0, "adopted": 0})
+    if n == 0 or table.n_bones == 0:
         return W, info
     if min_distance is None:
         min_distance = 1e-6 * float(np.max(points.max(axis=0) - points.min(axis=0)) or 1.0)

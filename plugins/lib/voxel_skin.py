@@ -31,7 +31,7 @@ import scipy.sparse as sp
 
 from skelframe_plugins.lib import voxel as vx
 from skelframe_plugins.lib.distances import point_segment_distances
-from skelframe_plugins.lib.skin_weights import BoneTable, rigid_joint
+from skelframe_plugins.lib.skin_weights import BoneTable, empty_weights, rigid_joint
 
 __all__ = ["solid_voxels", "voxel_graph", "bone_seeds", "vertex_bone_distances", "falloff_weights",
            "leaf_extensions", "joint_weights", "adopt_orphan_joints", "voxel_weights", "PAD", "SPREAD", "CELLS"]
@@ -469,14 +469,9 @@ def voxel_weights(points: np.ndarray, faces: np.ndarray, table: BoneTable, *, re
     """
     points = np.asarray(points, dtype=np.float64)
     n, j = len(points), table.n_joints
-    W = np.zeros((n, j))
-    info = {"voxels": 0, "grid": [0, 0, 0], "voxel_size": 0.0, "edges": 0, "seeds": 0,
-            "bones_outside": 0, "rigid_vertices": 0}
-    if n == 0:
-        return W, info
-    if table.n_bones == 0:
-        W[np.arange(n), rigid_joint(points, table)] = 1.0
-        info["rigid_vertices"] = n
+    W, info = empty_weights(points, table, {"voxels": 0, "grid": [0, 0, 0], "voxel_size": 0.0, "edges": 0,
+                                            "seeds": 0, "bones_outside": 0, "rigid_vertices": 0})
+    if n == 0 or table.n_bones == 0:
         return W, info
     solid, origin, h = solid_voxels(points, faces, resolution)
     leaf, ext_a, ext_b = leaf_extensions(table, solid, origin, h)
