@@ -238,10 +238,8 @@ def _skin_up_axis(pipe, mesh, skel) -> dict:
     vertex = None
     if heads:
         vertex = int(np.argmin(np.linalg.norm(mesh.vertices - skel.joints[heads[0]], axis=1)))
-    # the stage itself, not Pipeline.find_head: an unsure head guess still gives an up axis
-    return pipe.registry.create("head", pipe.config["head"]["name"],
-                                {k: v for k, v in pipe.config["head"].items() if k != "name"}
-                                ).run(mesh, vertex).record()
+    # not strict: an unsure head guess still gives the body's up axis
+    return pipe.find_head(mesh, vertex, strict=False).record()
 
 
 #: the config tables ``skin`` uses: a config file's other tables are ignored, --set on them refused

@@ -230,9 +230,18 @@ class Pipeline:
         ``head`` stage for the file's up axis, even with a given head."""
         return any(exp.get_params().get("source_up_axis") == "auto" for exp in self._exporters.values())
 
-    def find_head(self, mesh: Mesh, head: int | None = None) -> Head:
+    def find_head(self, mesh: Mesh, head: int | None = None, *, strict: bool = True) -> Head:
         """Run the ``head`` stage on ``mesh``: find the head (``head`` None) or keep ``head``,
         and find the file's up axis.
+
+        Parameters
+        ----------
+        mesh : Mesh
+        head : int, optional
+            A given head vertex.
+        strict : bool
+            Refuse a found head the stage is not confident of (for rigging from it); False
+            returns it anyway (its up axis is still the body's).
 
         Returns
         -------
@@ -241,14 +250,15 @@ class Pipeline:
         Raises
         ------
         SkelframeError
-            Asked to find the head, and the stage is not confident (its reason, one line).
+            ``strict``, asked to find the head, and the stage is not confident (its reason,
+            one line).
         """
         finder = self._stages["head"]
         found = finder.run(mesh, head)
         if not isinstance(found, Head) or not 0 <= found.vertex < mesh.n_vertices:
             raise StageError(f"head {finder.name}: run(mesh, head) must return a Head with a vertex of "
                              f"the mesh, got {type(found).__name__}")
-        if head is None and not found.confident:
+        if strict and head is None and not found.confident:
             raise SkelframeError(f"head auto: {found.reason}; give the head (--head VERTEX)")
         return found
 
