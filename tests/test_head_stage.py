@@ -161,3 +161,20 @@ def test_dev_meshes_up_axis(load_shared, name, axis):
     found = ShapeHeadFinder().run(mesh, head)
     assert found.up_axis == axis, found.reason
     assert found.vertex == head and not found.found
+
+
+def test_skin_finds_the_up_axis_of_a_z_up_file(tmp_path, capsys, fox):
+    pytest.importorskip("pxr")
+    from pxr import Usd
+
+    zup = _write_obj(tmp_path / "fox_zup.obj", fox.vertices @ Y_TO_Z.T, fox.faces)
+    run = tmp_path / "run"
+    code, _, err = _cli(capsys, "run", zup, "--head", "148", "-o", run, "--export", "json")
+    assert code == 0, err
+    out = tmp_path / "skin"
+    code, _, err = _cli(capsys, "skin", zup, run / "skeleton.json", "-o", out, "--export", "usd",
+                        "--set", "export.usd.source_up_axis=auto")
+    assert code == 0, err
+    assert "file up +Z" in err
+    stage = Usd.Stage.Open(str(out / "skeleton.usda"))
+    assert stage.GetRootLayer().customLayerData["skelframe"]["source_up_axis"] == "Z"
