@@ -294,7 +294,8 @@ def test_khronos_validator_finds_no_error(tmp_path, fox_run):
 def test_khronos_validator_is_live(tmp_path, fox_run):
     """A file with weights that do not sum to 1 is an error: the check above can fail."""
     if _validator_package() is None:
-        pytest.skip("the Khronos glTF validator needs node and the npm package gltf-validator")
+        pytest.skip("the Khronos glTF validator needs node and the npm package gltf-validator, "
+                    "which `make test` installs into tests/.node when npm is there")
     path = tmp_path / "fox.glb"
     GltfExporter().write(fox_run, path)
     doc, blob = load(path)

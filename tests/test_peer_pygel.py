@@ -54,7 +54,8 @@ def test_fox_curve_skeleton_is_a_deterministic_tree():
     from skelframe.meshio import load_mesh
 
     if not EXAMPLE_MESH.exists():
-        pytest.skip(f"{EXAMPLE_MESH} is missing")
+        pytest.skip(f"{EXAMPLE_MESH} is missing (skelframe installed without its examples/; "
+                    f"run the tests from a clone)")
     mesh = load_mesh(EXAMPLE_MESH)
     head = mesh.vertices[FOX_HEAD]
     pos, edges, info = peer.curve_skeleton(mesh.vertices, mesh.faces, "pygel3d")
