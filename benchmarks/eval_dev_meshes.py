@@ -59,11 +59,13 @@ def _peer_args(ap) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--img", default=str(ROOT / "docs" / "img"))
+    ap.add_argument("--img", default=str(ROOT / "docs" / "img"),
+                    help="folder for the eval_<model>.png pictures (made if missing; default docs/img)")
     ap.add_argument("--template", default="auto")
     _peer_args(ap)
     ap.add_argument("names", nargs="*", help="only these models (default: every rigged one)")
     a = ap.parse_args()
+    Path(a.img).mkdir(parents=True, exist_ok=True)
     peer = None
     if a.peer:
         import peer_pygel as peer
