@@ -43,7 +43,7 @@ from skelframe_plugins.lib.distances import point_segment_distances
 
 __all__ = ["BoneTable", "bone_table", "empty_weights", "deforming_joints", "nearest_bones", "rigid_joint", "one_hot", "barycentric_mass",
            "segment_visibility", "nearest_visible_bones", "adopt_orphans", "heat_weights", "limit_influences",
-           "check_skinning_inputs", "CHUNK"]
+           "check_skinning_inputs", "attach_effectors", "CHUNK"]
 
 #: points per block in the distance computations, so memory stays ``O(CHUNK * bones)``
 CHUNK = 32768
@@ -682,3 +682,96 @@ def extend_leaves(table: BoneTable, vertices: np.ndarray, faces: np.ndarray) -> 
     out.owner = np.concatenate([table.owner, q]).astype(np.int64)
     out.tip = np.concatenate([table.tip, q]).astype(np.int64)
     return out
+
+
+def attach_effectors(joints, parents, deforms, vertices, faces) -> np.ndarray:
+    """Parents with every inverse-kinematics target joined to the end of the limb it ends.
+
+    Game rigs hang a foot from the root (or make it a root of its own) so that an IK solver
+    can place it, and the leg chain then ends at a leaf whose bone tail, where the foot is,
+    the joint positions do not record. The lower leg, from that leaf to the foot, is nearer to
+    the foot than to any bone of the leg, so without the chain's last bone it follows the
+    foot, and with it the root rather than the leg. A target is a deforming joint without a
+    deforming parent whose children are all leaves (a foot, or a foot and its toe); it is
+    joined to a leaf of another chain (a deforming joint of positive bone length without
+    children, not in the target's tree) when (1) each is the other's nearest along the
+    surface (edge-graph distance between the vertices nearest to the two joints; a target on
+    another piece of the mesh is never joined), that distance being at least half the
+    straight one (the ends of a limb, not two joints inside one bulk), and (2) the segment
+    between them enters no other bone's territory: at no point of it is a bone other than the
+    leaf's own last bone and the target's bones nearer than both end joints (the segment is
+    the missing bone, in the gap between the leaf and the target, not a short cut across the
+    body).
+
+    Parameters
+    ----------
+    joints : (j, 3) float
+    parents : (j,) int
+    deforms : (j,) bool or None
+    vertices : (n, 3) float
+    faces : (m, 3) int
+
+    Returns
+    -------
+    (j,) int64
+        ``parents`` with ``parents[target] = leaf`` for every joined pair.
+    """
+    from scipy.sparse.csgraph import dijkstra
+    from scipy.spatial import cKDTree
+
+    C = np.asarray(joints, dtype=np.float64)
+    P = np.asarray(parents, dtype=np.int64).copy()
+    j = len(C)
+    d = np.ones(j, dtype=bool) if deforms is None else np.asarray(deforms, dtype=bool)
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(faces, dtype=np.int64)
+    if j < 2 or len(F) == 0:
+        return P
+    children = [[] for _ in range(j)]
+    for q in range(j):
+        if P[q] >= 0:
+            children[P[q]].append(q)
+    targets = [q for q in range(j) if d[q] and (P[q] < 0 or not d[P[q]])
+               and all(not children[c] for c in children[q])]
+    leaves = [q for q in range(j) if d[q] and not children[q] and P[q] >= 0 and d[P[q]]
+              and np.linalg.norm(C[q] - C[P[q]]) > 0]
+    if not targets or not leaves:
+        return P
+
+    def ancestors(q):
+        out = set()
+        while q >= 0:
+            out.add(q)
+            q = P[q]
+        return out
+
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    w = np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)
+    G = sp.coo_matrix((w, (e[:, 0], e[:, 1])), shape=(len(V), len(V))).tocsr()
+    G = G.maximum(G.T)
+    _, nv = cKDTree(V).query(C)
+    D = dijkstra(G, directed=False, indices=nv[targets])[:, nv[leaves]]      # (targets, leaves)
+    tol = 1e-6 * float(np.max(V.max(axis=0) - V.min(axis=0)) or 1.0)
+    for ti, f in enumerate(targets):
+        own = {f, *children[f]}
+        for li, q in enumerate(leaves):
+            gap = float(np.linalg.norm(C[q] - C[f]))
+            # a limb's two ends are about as far apart along the surface as in space; two
+            # joints deep in one bulk (a spider's head and abdomen) share their nearest vertices
+            if q in own or f in ancestors(q) or gap == 0 or D[ti, li] < 0.5 * gap - tol:
+                D[ti, li] = np.inf
+    table = BoneTable(C, P, d)
+    for ti, f in enumerate(targets):
+        li = int(np.argmin(D[ti]))
+        if not np.isfinite(D[ti, li]) or int(np.argmin(D[:, li])) != ti:
+            continue
+        q = leaves[li]
+        x = C[q] + np.linspace(0.0, 1.0, 33)[1:-1, None] * (C[f] - C[q])
+        other = ~((table.bone[:, 1] == q) | np.isin(table.bone[:, 0], list({f, *children[f]})))
+        if other.any():
+            near = point_segment_distances(x, table.a[other], table.b[other]).min(axis=1)
+            ends = np.minimum(np.linalg.norm(x - C[q], axis=1), np.linalg.norm(x - C[f], axis=1))
+            if np.any(near < ends):
+                continue
+        P[f] = q
+    return P

@@ -34,9 +34,9 @@ from skelframe.stages import Skinner
 
 from skelframe_plugins.toolkit.params import check_pruning
 from skelframe_plugins.lib.laplacian import LAPLACIANS, laplacian
-from skelframe_plugins.lib.skin_weights import (BoneTable, barycentric_mass, check_skinning_inputs,
-                                                 deforming_joints, extend_leaves, heat_weights, limit_influences,
-                                                 segment_visibility)
+from skelframe_plugins.lib.skin_weights import (BoneTable, attach_effectors, barycentric_mass,
+                                                 check_skinning_inputs, deforming_joints, extend_leaves,
+                                                 heat_weights, limit_influences, segment_visibility)
 
 __all__ = ["HeatSkinning", "VISIBILITY", "SOLVERS"]
 
@@ -79,7 +79,11 @@ class HeatSkinning(Skinner):
         check_skinning_inputs(f"skinning {self.name}", mesh, skeleton)
         context = RunContext.ensure(context)
         store = context.store(mesh)
-        table = BoneTable(skeleton.joints, skeleton.parents, deforming_joints(skeleton))
+        deforms = deforming_joints(skeleton)
+        parents = skeleton.parents
+        if mesh.n_faces:     # IK targets hung from the root end the limb they belong to
+            parents = attach_effectors(skeleton.joints, parents, deforms, mesh.vertices, mesh.faces)
+        table = BoneTable(skeleton.joints, parents, deforms)
         if mesh.n_faces:
             table = extend_leaves(table, mesh.vertices, mesh.faces)
         n = mesh.n_vertices
