@@ -202,9 +202,11 @@ def _cmd_run(args) -> int:
     moved = (result.endpoints.info.get("head") or {}) if result.endpoints is not None else {}
     if moved.get("used", moved.get("given")) != moved.get("given"):
         on = "" if result.work_mesh is result.mesh else " of the repaired proxy"
-        print(f"head: vertex {moved['given']}{on} moved onto the body's mirror plane, to vertex {moved['used']} "
+        where = moved.get("why", "moved onto the mirror plane").replace("the mirror plane", "the body's mirror plane")
+        # part of the summary (stdout), not a warning: moving the click is what the default does
+        print(f"head: vertex {moved['given']}{on} {where}, to vertex {moved['used']} "
               f"({100 * moved['moved']:.1f} % of the model's size away); "
-              f"--set endpoints.head_on_plane=false keeps the click", file=sys.stderr)
+              f"--set endpoints.head_on_plane=false keeps the click")
     reason = result.info.get("template", {}).get("reason")
     if reason:
         print(f"template auto: {reason}; the skeleton is the plain graph embedding "

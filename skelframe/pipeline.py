@@ -113,7 +113,9 @@ class Pipeline:
     >>> mesh = load_mesh("examples/fox/fox.ply")
     >>> result = Pipeline({"template": {"name": "none"}}).run(mesh, head=148)
     >>> result.skeleton.joints.shape
-    (26, 3)
+    (28, 3)
+    >>> result.endpoints.info["head"]["why"]     # the click was on the top of the snout
+    'moved to the tip of the head, then onto the mirror plane'
     >>> result.skeleton.template
     'none'
     """

@@ -56,7 +56,7 @@ def test_config_that_ran_repeats_the_run_bit_for_bit(tmp_path, capsys):
 
 def test_head_as_a_point_snaps_to_the_nearest_vertex(tmp_path, capsys):
     code, _, err = run_cli(capsys, "run", EXAMPLE_MESH, "--head", "-4.514e-07,53.72,66.62", "-o", tmp_path,
-                           "--export", "json", "--template", "none")
+                           "--export", "json", "--template", "none", "--set", "endpoints.head_to_tip=false")
     assert code == 0, err
     assert json.loads((tmp_path / "skeleton.json").read_text())["endpoints"]["head"] == 148
 

@@ -107,7 +107,7 @@ def test_head_is_min_and_endpoints_are_max(fox):
     assert fld.info["head_is_min"] is True
     assert fld.info["endpoints_not_max"] == []
     mins, _ = local_extrema(fox.adjacency, fld.values, rank=fld.rank)
-    assert mins.tolist() == [148]
+    assert mins.tolist() == [ep.head]
 
 
 def test_disconnected_part_is_a_clear_error():

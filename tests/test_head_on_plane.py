@@ -36,10 +36,12 @@ def test_a_click_far_from_the_plane_is_not_a_head_and_stays(fox):
 
 
 def test_the_run_records_and_uses_the_moved_head(fox):
-    res = Pipeline({"export": {"formats": ["json"]}, "skinning": {"name": "none"}}).run(fox, 174)
+    res = Pipeline({"endpoints": {"name": "auto", "head_to_tip": False},
+                    "export": {"formats": ["json"]}, "skinning": {"name": "none"}}).run(fox, 174)
     rec = res.endpoints.info["head"]
     assert rec["given"] == 174 and rec["used"] == res.endpoints.head == 145
-    ref = Pipeline({"export": {"formats": ["json"]}, "skinning": {"name": "none"}}).run(fox, 145)
+    ref = Pipeline({"endpoints": {"name": "auto", "head_to_tip": False},
+                    "export": {"formats": ["json"]}, "skinning": {"name": "none"}}).run(fox, 145)
     assert res.skeleton.names == ref.skeleton.names
     np.testing.assert_array_equal(res.skeleton.joints, ref.skeleton.joints)
 

@@ -257,7 +257,9 @@ def test_glb_keeps_the_vertex_order_of_the_ply(tmp_path, fox):
     ply, gl = docs
     assert gl["joints"] == ply["joints"]
     assert gl["endpoints"]["head_position"] == ply["endpoints"]["head_position"]
-    np.testing.assert_allclose(ply["endpoints"]["head_position"], [-4.514e-07, 53.72, 66.62], atol=0.01)
+    assert gl["endpoints"]["info"]["head"] == ply["endpoints"]["info"]["head"]
+    assert ply["endpoints"]["info"]["head"]["given"] == 148       # then moved to the snout's tip
+    np.testing.assert_allclose(ply["endpoints"]["head_position"], fox.vertices[ply["endpoints"]["head"]])
 
 
 def test_gltf_primitives_meshes_and_nodes_are_merged_in_file_order(tmp_path):

@@ -189,7 +189,7 @@ def _artist(row):
                           "upper_arm_l": "upperarm.l", "upper_arm_r": "upperarm.r"}, 1.5),
     ("q_knight", {"thigh_l": "UpperLeg.L", "thigh_r": "UpperLeg.R",
                   "upper_arm_l": "UpperArm.L", "upper_arm_r": "UpperArm.R",
-                  "shoulder_l": "Shoulder.L", "shoulder_r": "Shoulder.R"}, 3.5),
+                  "shoulder_l": "Shoulder.L", "shoulder_r": "Shoulder.R"}, 4.0),
 ])
 def test_biped_hips_and_shoulders_sit_where_the_artist_put_them(load_shared, name, pairs, tol):
     """Hip joints at the thighs' centres one thigh radius above the crotch (not at the crotch

@@ -6,7 +6,9 @@ Method, and why:
    (``head_on_plane``, :func:`skelframe_plugins.lib.head_finder.head_on_mirror_plane`): a
    click beside the face's midline makes the field asymmetric, the paired limbs unlike and
    the template lost, and the skeleton should not depend on where on the head one clicked.
-   ``info["head"]`` records the vertex given and the one used.
+   Before that, with ``head_to_tip``, the click is moved to the tip of the protrusion it lies
+   on when that could be a head (unpaired, on the plane, thick), so every click on one head
+   gives one vertex. ``info["head"]`` records the vertex given and the one used.
 1. ``d`` = Dijkstra surface distance from the head (the paper's Dirichlet values, section 2.2):
    limbs, tail, ears stick out, so their tips are local maxima of ``d``.
 2. Topological persistence of those maxima, from the merge tree of the superlevel sets of
@@ -56,8 +58,10 @@ class AutoEndpoints(EndpointDetector):
 
     name = "auto"
 
-    def __init__(self, persistence: float = 0.04, verify: bool = True, head_on_plane: bool = True):
+    def __init__(self, persistence: float = 0.04, verify: bool = True, head_on_plane: bool = True,
+                 head_to_tip: bool = True):
         self.persistence = persistence
+        self.head_to_tip = head_to_tip
         self.verify = verify
         self.head_on_plane = head_on_plane
 
@@ -67,6 +71,7 @@ class AutoEndpoints(EndpointDetector):
                     "a number in [0, 1) (fraction of the mesh's largest bounding-box side)")
         self._check(isinstance(self.verify, bool), "verify", "true or false")
         self._check(isinstance(self.head_on_plane, bool), "head_on_plane", "true or false")
+        self._check(isinstance(self.head_to_tip, bool), "head_to_tip", "true or false")
 
     def run(self, mesh, head, context=None):
         self.validate()
@@ -77,7 +82,8 @@ class AutoEndpoints(EndpointDetector):
             # the same skeleton wherever the head is clicked: a click beside the face's mirror
             # plane would make the field, hence the limbs, asymmetric (lib.head_finder)
             try:
-                head, moved = head_on_mirror_plane(mesh.vertices, mesh.faces, mesh.edge_graph, head)
+                head, moved = head_on_mirror_plane(mesh.vertices, mesh.faces, mesh.edge_graph, head,
+                                                   to_tip=self.head_to_tip)
             except ValueError as exc:          # no faces or no area: nothing to mirror
                 moved = {"given": int(head), "used": int(head), "moved": 0.0, "why": str(exc)}
         d = surface_distance(mesh, head)

@@ -61,7 +61,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
-from skelframe_plugins.lib.persistence import max_persistence
+from skelframe_plugins.lib.extrema import sos_rank
+from skelframe_plugins.lib.persistence import ascent_basins, max_persistence
 
 __all__ = ["HeadGuess", "find_head", "head_on_mirror_plane", "snap_axis", "surface_samples", "mesh_arrays",
            "MIN_CONFIDENCE"]
@@ -132,6 +133,18 @@ class HeadGuess:
         (equal to ``confidence`` when they pass).
     doubts : tuple of str
         The plausibility checks that failed (empty when none did).
+    tip_points : (t, 3) float64
+        The tip of every extremity (every protrusion of the body), in the order of
+        ``sample_tip``'s indices.
+    samples : (N, 3) float64
+        The surface samples the analysis ran on.
+    sample_tip : (N,) int64
+        For each sample, the extremity whose protrusion it lies on: the index in
+        ``tip_points`` of the persistent maximum its steepest ascent of the AGD leads to (a
+        maximum too short to count merges into the elder one it meets).
+    tip_is_head_like : (t,) bool
+        Whether each extremity could be a head: unpaired, on the mirror plane and thick
+        (``min_thickness``); a limb, a tentacle or a fin is not.
     """
 
     vertex: int
@@ -147,6 +160,10 @@ class HeadGuess:
     up_method: str = ""
     margin: float = 0.0
     doubts: tuple = ()
+    tip_points: np.ndarray | None = None
+    samples: np.ndarray | None = None
+    sample_tip: np.ndarray | None = None
+    tip_is_head_like: np.ndarray | None = None
 
     def confident(self, threshold: float = MIN_CONFIDENCE) -> bool:
         """Whether ``confidence`` reaches ``threshold``."""
@@ -487,12 +504,12 @@ def find_head(vertices, faces, *, n_samples: int = 3000, n_landmarks: int = 32, 
     diameter = float(D.max())
     span = float(agd.max() - agd.min()) or 1.0
 
-    maxs, pers, _, _ = max_persistence(G, agd)
+    rank = sos_rank(agd)
+    maxs, pers, elder, _ = max_persistence(G, agd, rank)
     rel = np.where(np.isfinite(pers), pers / span, 1.0)
     keep = rel >= float(min_persistence)
     tips, tip_pers = maxs[keep], rel[keep]
-    if len(tips) == 0:
-        tips, tip_pers = maxs[:1], rel[:1]
+    sample_tip = _protrusion_of(ascent_basins(G, rank), maxs, elder, keep)
     dist_tips = dijkstra(G, directed=False, indices=tips)       # (t, N)
 
     residual, normal, ppoint = _symmetry_plane(P, tree, tips, scale)
@@ -551,11 +568,43 @@ def find_head(vertices, faces, *, n_samples: int = 3000, n_landmarks: int = 32, 
     return HeadGuess(vertex=vertex, point=V[vertex].copy(), up=up, facing=facing,
                      confidence=confidence, candidates=cands, how=how, plane_normal=normal,
                      plane_point=ppoint, plane_residual=float(residual), up_method=up_method,
-                     margin=float(np.clip(margin, 0.0, 1.0)), doubts=tuple(doubts))
+                     margin=float(np.clip(margin, 0.0, 1.0)), doubts=tuple(doubts),
+                     tip_points=P[tips].copy(), samples=P, sample_tip=sample_tip,
+                     tip_is_head_like=(~paired_mask) & (off <= tol) & (thick >= float(min_thickness)))
+
+
+def _protrusion_of(basin: np.ndarray, maxs: np.ndarray, elder: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """Which kept maximum's protrusion each sample lies on.
+
+    Parameters
+    ----------
+    basin : (N,) int64
+        The maximum steepest ascent reaches from each sample (:func:`ascent_basins`).
+    maxs : (a,) int64
+        Every maximum, as :func:`max_persistence` orders them.
+    elder : (a,) int64
+        The maximum each one merges into (-1: a component's highest, always kept).
+    keep : (a,) bool
+        The maxima kept as extremities.
+
+    Returns
+    -------
+    (N,) int64
+        Index among the kept maxima (``maxs[keep]``, in that order).
+    """
+    where = {int(m): i for i, m in enumerate(maxs)}
+    kept_index = np.cumsum(keep) - 1
+    owner = np.empty(len(maxs), dtype=np.int64)
+    for i in range(len(maxs)):
+        j = i
+        while not keep[j]:          # a short bump: its protrusion is the one it merges into
+            j = where[int(elder[j])]
+        owner[i] = kept_index[j]
+    return owner[np.array([where[int(b)] for b in basin], dtype=np.int64)] if len(basin) else basin
 
 
 def head_on_mirror_plane(vertices, faces, edge_graph, head: int, *, n_samples: int = 3000,
-                         seed: int = 0) -> tuple[int, dict]:
+                         seed: int = 0, to_tip: bool = False) -> tuple[int, dict]:
     """Move a head click onto the body's mirror plane, near where it was.
 
     The skeleton is built from the head click outward, and its symmetry axis (the paper's
@@ -578,6 +627,9 @@ def head_on_mirror_plane(vertices, faces, edge_graph, head: int, *, n_samples: i
         The vertex clicked.
     n_samples, seed : int
         As for :func:`find_head`.
+    to_tip : bool
+        First move the click to the tip of the head's protrusion (:func:`_to_head_tip`), so
+        that every click on one head gives one vertex.
 
     Returns
     -------
@@ -598,6 +650,8 @@ def head_on_mirror_plane(vertices, faces, edge_graph, head: int, *, n_samples: i
         info["why"] = "no clear mirror plane"
         return head, info
     normal, point = g.plane_normal, g.plane_point
+    if to_tip:
+        head = _to_head_tip(V, edge_graph, head, g, info)
     # the head's own mirror plane: the body's, refitted on the head (a body plane fitted over
     # the whole character tilts by a degree or two, which is several percent at the head of a
     # tall figure, and a turned head has a plane of its own). The head is about a tenth of a
@@ -614,8 +668,9 @@ def head_on_mirror_plane(vertices, faces, edge_graph, head: int, *, n_samples: i
         normal, point = _refine_plane(H, H, cKDTree(H), normal, point, 0.25 * HEAD_SIZE * scale, 8)
     s = (V - point) @ normal                                  # signed distance to the plane
     off = abs(float(s[head]))
+    moved = round(float(np.linalg.norm(V[head] - V[info["given"]])) / scale, 6)
     if off > PLANE_TOLERANCE * scale:
-        info["why"] = "the click is farther from the mirror plane than a head is wide"
+        info.update(moved=moved, why=info.get("why", "the click is farther from the mirror plane than a head is wide"))
         return head, info
     # the vertices within twice the click's distance from the plane, along the surface: the
     # path to the click's mirror image crosses the plane inside that ball
@@ -629,11 +684,44 @@ def head_on_mirror_plane(vertices, faces, edge_graph, head: int, *, n_samples: i
     a = np.abs(s[region])
     slack = float(a.min()) + 0.1 * edge
     if off <= slack:
-        info["why"] = "on the mirror plane"
+        info.update(moved=moved, why=info.get("why", "on the mirror plane"))
         return head, info
     on = region[a <= slack]
     dist = np.linalg.norm(V[on] - V[head], axis=1)
     used = int(on[np.flatnonzero(dist == dist.min())[0]])
-    info.update(used=used, moved=round(float(np.linalg.norm(V[used] - V[head])) / scale, 6),
-                why="moved onto the mirror plane")
+    info.update(used=used, moved=round(float(np.linalg.norm(V[used] - V[info["given"]])) / scale, 6),
+                why=("moved to the tip of the head, then onto the mirror plane" if "why" in info
+                     else "moved onto the mirror plane"))
     return used, info
+
+
+def _to_head_tip(V, edge_graph, head: int, g: HeadGuess, info: dict) -> int:
+    """The click moved to the tip of the protrusion it lies on, when that could be a head.
+
+    A click anywhere on a head (the crown, the forehead, the snout) ascends the average
+    geodesic distance to the same extremity, the tip of the head's protrusion, so every click
+    on one head gives the same vertex, hence the same skeleton. It stays where it is when the
+    extremity could not be a head (paired, off the mirror plane or thin: the click is on a
+    limb or a tentacle), and when the tip lies farther from the mirror plane than an edge at
+    the click (an ornament). The vertex is the one of the click's own part nearest to the tip.
+    """
+    from scipy.sparse.csgraph import connected_components
+
+    i = int(np.argmin(np.linalg.norm(g.samples - V[head], axis=1)))
+    t = int(g.sample_tip[i])
+    if not g.tip_is_head_like[t]:
+        return head
+    # a head is mirror symmetric, so the tip of a head lies on the mirror plane, within the
+    # mesh's resolution there (an edge at the click); a tip off it is the end of a horn, a
+    # crest or a lock of hair that makes the protrusion lopsided, and the click stays
+    ring = edge_graph[head]
+    edge = float(np.mean(ring.data)) if ring.nnz else 0.0
+    if abs(float((g.tip_points[t] - g.plane_point) @ g.plane_normal)) > edge:
+        return head
+    _, label = connected_components(edge_graph, directed=False)
+    own = np.flatnonzero(label == label[head])
+    d = np.linalg.norm(V[own] - g.tip_points[t], axis=1)
+    tip = int(own[np.flatnonzero(d == d.min())[0]])
+    if tip != head:
+        info.update(used=tip, why="moved to the tip of the head")
+    return tip
