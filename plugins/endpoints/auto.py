@@ -50,7 +50,11 @@ from skelframe_plugins.lib.geodesic import check_vertex, surface_distance
 from skelframe_plugins.lib.head_finder import head_on_mirror_plane
 from skelframe_plugins.lib.persistence import persistent_maxima
 
-__all__ = ["AutoEndpoints"]
+__all__ = ["AutoEndpoints", "SHORT_LIMBS"]
+
+#: what the check does with a candidate that is no maximum of the field: ``drop`` it, or
+#: ``keep`` it by raising its Dirichlet value once (:func:`_verify_candidates`)
+SHORT_LIMBS = ("drop", "keep")
 
 
 class AutoEndpoints(EndpointDetector):
@@ -59,8 +63,9 @@ class AutoEndpoints(EndpointDetector):
     name = "auto"
 
     def __init__(self, persistence: float = 0.04, verify: bool = True, head_on_plane: bool = True,
-                 head_to_tip: bool = True):
+                 head_to_tip: bool = True, short_limbs: str = "drop"):
         self.persistence = persistence
+        self.short_limbs = short_limbs
         self.head_to_tip = head_to_tip
         self.verify = verify
         self.head_on_plane = head_on_plane
@@ -72,6 +77,8 @@ class AutoEndpoints(EndpointDetector):
         self._check(isinstance(self.verify, bool), "verify", "true or false")
         self._check(isinstance(self.head_on_plane, bool), "head_on_plane", "true or false")
         self._check(isinstance(self.head_to_tip, bool), "head_to_tip", "true or false")
+        self._check(isinstance(self.short_limbs, str) and self.short_limbs in SHORT_LIMBS, "short_limbs",
+                    " or ".join(f'"{x}"' for x in SHORT_LIMBS))
 
     def run(self, mesh, head, context=None):
         self.validate()
@@ -92,19 +99,21 @@ class AutoEndpoints(EndpointDetector):
         # every reachable one so they merge into nothing and yield no maximum we keep
         dd = np.where(reach, d, -1.0)
         thr = float(self.persistence) * mesh.scale
-        kept, kp, clusters, dropped = persistent_maxima(mesh.adjacency, dd, thr)
+        kept, kp, clusters, dropped, base = persistent_maxima(mesh.adjacency, dd, thr, saddles=True)
         ok = reach[kept] & (kept != head)
-        kept, kp = kept[ok], kp[ok]
+        kept, kp, base = kept[ok], kp[ok], base[ok]
         if len(kept) == 0:
             raise StageError("auto endpoints: no extremity found (the distance from the head has "
                              "no maximum away from it); give endpoints.vertices with endpoints.name = \"manual\"")
-        rejected = []
+        rejected, raised = [], []
+        values = d[kept]
         if self.verify:
-            kept, kp = _verify_candidates(mesh, head, d, kept, kp, rejected,
-                                          _solve_params(context.stage("field")), context.store(mesh))
+            kept, kp, values = _verify_candidates(mesh, head, d, kept, kp,
+                                                  base if self.short_limbs == "keep" else None, rejected, raised,
+                                                  _solve_params(context.stage("field")), context.store(mesh))
         # stable output order: by vertex id
         o = np.argsort(kept)
-        kept, kp = kept[o], kp[o]
+        kept, kp, values = kept[o], kp[o], values[o]
         info = {
             "threshold": thr,
             "persistence_fraction": float(self.persistence),
@@ -114,11 +123,12 @@ class AutoEndpoints(EndpointDetector):
             "dropped_persistence": {str(int(m)): _num(dropped[m]) for m in sorted(clusters)
                                     if reach[m] and dropped[m] > 0},
             "rejected": rejected,
+            "raised": raised,
             "unreachable_vertices": int(np.count_nonzero(~reach)),
         }
         if moved is not None:
             info["head"] = moved
-        return Endpoints(head, kept, d[kept], method=self.name, info=info)
+        return Endpoints(head, kept, values, method=self.name, info=info)
 
 
 def _solve_params(field_stage) -> SimpleNamespace:
@@ -131,13 +141,30 @@ def _solve_params(field_stage) -> SimpleNamespace:
                               for k, allowed in choices.items()})
 
 
-def _verify_candidates(mesh, head, d, kept, kp, rejected, field, store):
-    """Drop candidates until each is a strict maximum of the harmonic field solved with them.
+def _verify_candidates(mesh, head, d, kept, kp, base, rejected, raised, field, store):
+    """Make every candidate a strict maximum of the harmonic field solved with them.
+
+    With ``base`` (``short_limbs = "keep"``), a candidate that is not one is first given a
+    higher Dirichlet value, once: a short limb
+    halfway along a long body (a T. rex's arm, a horse's tail) ends nearer to the head than
+    the field that the longer limbs pull up around its base, so with its distance as its value
+    it is no maximum. Its value becomes the field at the base of its protrusion (the saddle
+    where its persistence was measured) plus the protrusion's length (that persistence), so
+    the field climbs along the limb by the limb's length, as the distance does: with ``b``
+    the field's response to a unit value at the tip, ``g = (u0[base] + p) / (1 - b[base])``
+    (one back-substitution). A candidate still not a maximum after that (or any, without
+    ``base``) is dropped, least persistent first, and the rest solved again, until every
+    endpoint is one.
 
     The Laplacian is factored once for all candidates; dropping one frees its vertex through
     :meth:`DirichletFactor.solve_freed` (no new factorisation), and the final raw solution is
     kept in ``store`` (the run's store of ``mesh``) so the field stage that follows does not
     solve it again. ``field``: the solve's ``laplacian``, ``solver`` and ``ordering``.
+
+    Returns
+    -------
+    kept, kp, values : (k,) arrays
+        The endpoints, their persistence and their Dirichlet values.
     """
     check_reachable(mesh.adjacency, np.concatenate([[head], kept]).astype(np.int64), mesh.components)
     L = laplacian(mesh, field.laplacian, store)
@@ -146,26 +173,49 @@ def _verify_candidates(mesh, head, d, kept, kp, rejected, field, store):
     fac = DirichletFactor(L, fixed, field.solver,
                           factor_order(mesh, field.laplacian, field.solver, field.ordering, store))
     freed: list[int] = []
+    tried: set[int] = set()
     while True:
         raw = fac.solve_freed(vals, freed)
         alive = np.array([i for i in range(1, len(fixed)) if i not in freed], dtype=np.int64)
         cons = fixed[np.concatenate([[0], alive])]
         f, rank, _ = remove_free_extrema(mesh.adjacency, raw, cons)
-        bad = ~is_strict_max(mesh.adjacency, f, fixed[alive], rank=rank)
-        if not bad.any():
+        bad = alive[~is_strict_max(mesh.adjacency, f, fixed[alive], rank=rank)]
+        if len(bad) == 0:
             break
+        fresh = [] if base is None else [int(i) for i in bad if int(i) not in tried and base[i - 1] >= 0
+                                         and np.isfinite(kp[i - 1])]
+        if fresh:
+            new = vals.copy()
+            for i in fresh:
+                tried.add(i)
+                unit = np.zeros(len(fixed))
+                unit[i] = 1.0
+                b = fac.solve_freed(unit, freed)
+                s = int(base[i - 1])
+                if b[s] < 1.0:
+                    u0 = raw[s] - vals[i] * b[s]
+                    g = (u0 + float(kp[i - 1])) / (1.0 - b[s])
+                    if g > vals[i]:
+                        raised.append({"vertex": int(fixed[i]), "distance": _num(vals[i]), "value": _num(g),
+                                       "reason": "below the field around its base: raised to the field "
+                                                 "there plus the protrusion's length"})
+                        new[i] = g
+            if not np.array_equal(new, vals):
+                vals = new
+                continue
         # drop the least persistent failure only: removing one tip of a limb
         # usually turns its twin back into a maximum
-        i = int(alive[np.flatnonzero(bad)[-1]])
+        i = int(bad[-1])
         rejected.append({"vertex": int(fixed[i]), "persistence": _num(kp[i - 1]),
                          "reason": "not a strict maximum of the harmonic field"})
+        raised[:] = [r for r in raised if r["vertex"] != int(fixed[i])]
         freed.append(i)
         if len(freed) == len(kept):
             raise StageError("auto endpoints: no candidate is a maximum of the harmonic field")
     keep = alive - 1
     remember_solution(store, field.laplacian, field.solver, fixed[np.concatenate([[0], alive])],
                       vals[np.concatenate([[0], alive])], raw, field.ordering)
-    return kept[keep], kp[keep]
+    return kept[keep], kp[keep], vals[alive]
 
 
 def _num(x) -> float | None:

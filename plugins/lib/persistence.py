@@ -144,7 +144,7 @@ def max_persistence(adjacency: sp.spmatrix, values: np.ndarray, rank: np.ndarray
     return maxs[k], pers[k], np.where(death_elder >= 0, maxs[np.maximum(death_elder, 0)], -1)[k], sad[k]
 
 
-def persistent_maxima(adjacency, values, threshold: float):
+def persistent_maxima(adjacency, values, threshold: float, saddles: bool = False):
     """Maxima with persistence >= ``threshold``, and where each dropped one is clustered.
 
     Returns
@@ -156,8 +156,11 @@ def persistent_maxima(adjacency, values, threshold: float):
         Dropped maximum id -> kept maximum id it merges into (following elders).
     dropped_persistence : dict
         Dropped maximum id -> its persistence.
+    kept_saddles : (k,) int64
+        Only with ``saddles``: the vertex where each kept maximum merges into an elder one
+        (the base of its protrusion), -1 for a component's highest.
     """
-    maxs, pers, eld, _ = max_persistence(adjacency, values)
+    maxs, pers, eld, sad = max_persistence(adjacency, values)
     keep = pers >= threshold
     kept = set(maxs[keep].tolist())
     elder = dict(zip(maxs.tolist(), eld.tolist()))
@@ -168,4 +171,6 @@ def persistent_maxima(adjacency, values, threshold: float):
             e = elder[e]
         clusters[m] = e
         dropped[m] = p
+    if saddles:
+        return maxs[keep], pers[keep], clusters, dropped, sad[keep]
     return maxs[keep], pers[keep], clusters, dropped
