@@ -121,3 +121,32 @@ def quadruped(res: int = 56) -> tuple[np.ndarray, np.ndarray, int]:
 
     v, f = implicit_surface(sdf, (-half - 0.8, -0.5, -1.2), (half + 0.6, 0.5, 1.0), res)
     return v, f, int(np.argmax(v[:, 0]))
+
+
+def biped(res: int = 64) -> tuple[np.ndarray, np.ndarray, int]:
+    """A figure standing on the xy plane in a T-pose, up +z, facing -y: a biped stand-in.
+
+    A trunk, a neck and a round head on top, two arms spread level with the shoulders and
+    two legs down to the floor, each leg about twice the trunk's length (as a human's).
+
+    Returns
+    -------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64
+    head : int
+        The top of the head (largest z).
+    """
+    def sdf(p):
+        d = capsule(p, np.array([0.0, 0, 1.0]), np.array([0.0, 0, 1.5]), 0.2)              # trunk
+        d = np.minimum(d, capsule(p, np.array([0.0, 0, 1.5]), np.array([0.0, 0, 1.75]), 0.07))  # neck
+        d = np.minimum(d, np.linalg.norm(p - np.array([0.0, 0, 1.85]), axis=-1) - 0.13)   # head
+        for side in (-1, 1):
+            d = np.minimum(d, capsule(p, np.array([0.15 * side, 0, 1.55]),
+                                      np.array([0.85 * side, 0, 1.55]), 0.06))             # arm
+            d = np.minimum(d, capsule(p, np.array([0.1 * side, 0, 1.0]),
+                                      np.array([0.14 * side, 0, 0.06]), 0.08))             # leg
+        return d
+
+    v, f = implicit_surface(sdf, (-1.0, -0.3, -0.05), (1.0, 0.3, 2.05), res)
+    return v, f, int(np.argmax(v[:, 2]))
+

@@ -64,7 +64,8 @@ class Stage:
         skelframe.pipeline.RunResult or (Mesh, int) or None
             A run's artifacts (:func:`skelframe.testing.make_inputs`), a mesh and its head
             vertex, or by default ``None``: a small run on the shipped fox (a template whose
-            ``match`` scores 0 there is checked on a synthetic octopus).
+            ``match`` scores 0 there is checked on a synthetic biped, then on a synthetic
+            octopus).
         """
         return None
 

@@ -18,7 +18,8 @@ A stage is checked as built from :meth:`Stage.example_params() <skelframe.stages
 (default: its defaults), on :meth:`Stage.example_inputs() <skelframe.stages.Stage.example_inputs>`
 or, by default, on a small run of the shipped fox (a synthetic quadruped when skelframe is
 installed without its ``examples/``). A template whose ``match`` scores 0 there is checked
-on a synthetic octopus, a radial creature, instead.
+on a synthetic biped in a T-pose instead, and one that scores 0 there too on a synthetic
+octopus, a radial creature.
 
 Each check raises :class:`AssertionError` naming the stage and the check. This module imports
 pytest only inside :func:`parametrize_with_checks`.
@@ -93,6 +94,17 @@ def quadruped_inputs():
 
 
 @functools.lru_cache(maxsize=None)
+def biped_inputs():
+    """A synthetic figure in a T-pose (a trunk, a head, two arms spread, two legs): the inputs of
+    a template that does not apply to a quadruped but to a biped. Computed once per process; a
+    RunResult."""
+    from . import _examples
+
+    v, f, head = _examples.biped()
+    return make_inputs(Mesh(v, f), head)
+
+
+@functools.lru_cache(maxsize=None)
 def radial_inputs():
     """A synthetic octopus (eight tentacles around a head on top): the inputs of a template
     that does not apply to a quadruped. Computed once per process; a RunResult."""
@@ -115,17 +127,20 @@ def _as_inputs(inputs):
 
 
 def _inputs_for(stage: Stage, inputs):
-    """``inputs`` if given, else the stage's ``example_inputs()``, else the defaults (the
-    octopus for a template whose ``match`` scores 0 on the quadruped)."""
+    """``inputs`` if given, else the stage's ``example_inputs()``, else the defaults (for a
+    template, the first of the quadruped, the biped and the octopus that its ``match`` scores
+    above 0, the octopus when none)."""
     if inputs is None:
         inputs = stage.example_inputs()
     if inputs is not None:
         return _as_inputs(inputs)
     art = quadruped_inputs()
     if stage.kind == "template":
-        score, _ = stage.match(art.work_mesh, art.field, art.graph, art.raw_skeleton)
-        if score <= 0:
-            return radial_inputs()
+        for make in (biped_inputs, radial_inputs):
+            score, _ = stage.match(art.work_mesh, art.field, art.graph, art.raw_skeleton)
+            if score > 0:
+                break
+            art = make()
     return art
 
 

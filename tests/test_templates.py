@@ -216,3 +216,28 @@ def test_biped_pelvis_lies_between_the_hip_joints_above_the_crotch(load_shared):
         # the clavicle between the spine and the shoulder joint, the shoulder inside the arm's root
         s = np.sign((j[f"upper_arm_{sd}"] - j["chest"]) @ left)
         assert 0 < s * (j[f"shoulder_{sd}"] - j["chest"]) @ left < s * (j[f"upper_arm_{sd}"] - j["chest"]) @ left
+
+
+@pytest.mark.parametrize("name, biped", [("q_dolphin", False), ("phoenix_bird", False),
+                                         ("godot_mannequiny", True), ("q_knight", True)])
+def test_a_biped_stands_on_hind_limbs_at_least_half_its_trunk(load_shared, name, biped):
+    """A dolphin's flukes and a flying bird's tail feathers pair up like legs but are far
+    shorter than the trunk: the biped template does not take them, and the run abstains."""
+    mesh, row = load_shared(name)
+    res = Pipeline({"skinning": {"name": "none"}, "export": {"formats": ["json"]}}).run(mesh, row["head"])
+    ev = res.info["template"]["candidates"]["biped"]
+    assert (ev["legs_to_trunk"] >= 0.5) is biped
+    assert (ev["score"] > 0) is biped
+    assert (res.skeleton.template == "biped") is biped
+    if not biped:
+        assert "too short to stand on" in ev["why"] and res.skeleton.template == "none"
+
+
+def test_the_synthetic_biped_is_a_biped():
+    """The contract checks' stand-in for a biped (skelframe._examples.biped) is one."""
+    from skelframe import _examples
+
+    v, f, head = _examples.biped()
+    res = run(Mesh(v, f), head)
+    assert res.skeleton.template == "biped"
+    assert res.info["template"]["candidates"]["biped"]["legs_to_trunk"] > 1.0

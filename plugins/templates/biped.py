@@ -39,6 +39,11 @@ _HIP_DOWN = 1.0     # thigh radii down the leg's centre line where the thigh's c
 _HIP_UP = 1.0       # thigh radii above the crotch: the centre of the femoral head
 _SHOULDER_IN = 1.0  # arm radii from the arm's root contour back toward the trunk
 _CLAVICLE = 0.5     # the clavicle joint: this far from the top of the spine to the shoulder
+#: a biped stands on its hind limbs, so they are not much shorter than the trunk they carry:
+#: thigh to toe, a human's are 1.5-2 times the pelvis-to-shoulders length, a big-headed game
+#: character's about 0.75. Hind "limbs" shorter than half the trunk are fins, flukes or tail
+#: feathers (a dolphin's 0.20, a flying phoenix's 0.11 on the dev meshes); the biped abstains
+_LEGS_TO_TRUNK = 0.5
 
 
 def _hip_joints(lines, crotch_h: float, fr) -> list:
@@ -193,6 +198,13 @@ class BipedTemplate(Template):
         if "dot_hips" not in ev:
             ev["why"] = (f"needs two girdles (pairs of like limbs) on the symmetry axis, found "
                          f"{ev['girdles']}")
+            return 0.0, ev
+        tr = Trunk(body, "biped")
+        ratio = float(np.mean([ln.total for ln in tr.hind])) / max(tr.spine.total, 1e-300)
+        ev["legs_to_trunk"] = round(ratio, 4)
+        if ratio < _LEGS_TO_TRUNK:
+            ev["why"] = (f"the hind limbs are {ratio:.2f} times the trunk's length, less than "
+                         f"{_LEGS_TO_TRUNK}: too short to stand on (fins, flukes, tail feathers?)")
             return 0.0, ev
         return 1.0 - min(ev["dot_hips"], ev["dot_shoulders"]), ev
 
