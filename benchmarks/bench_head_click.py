@@ -1,6 +1,6 @@
 """Where the head is clicked: the same skeleton from other clicks on the head? (docs/evaluation.md)
 
-    .venv/bin/python benchmarks/bench_head_click.py [--meshes fox,horse] [--radius 0.03,0.06] [--clicks] [--img docs/img] [--keep-click]
+    .venv/bin/python benchmarks/bench_head_click.py [--meshes fox,horse] [--radius 0.03,0.06] [--clicks] [--img docs/img] [--keep-click | --plane-only]
 
 For every mesh of ``../shared/data/meshes`` (every row of ``MANIFEST.md``, rigged or not) the
 manifest's head vertex is the *reference click*. Other plausible clicks come from geometry
@@ -44,7 +44,8 @@ the seconds. ``--img DIR`` also draws DIR/head_click_NAME.png for the mesh where
 moves a joint most (after matching the joints, so that a mere relabelling does not count;
 ``--img-mesh NAME`` to choose the mesh): that click's skeleton over the reference's.
 ``--keep-click`` runs every click where it is (``endpoints.head_on_plane = false``), not moved
-onto the body's mirror plane as the ``auto`` endpoint detector does by default.
+to the tip of the head and onto the body's mirror plane as the ``auto`` endpoint detector does
+by default; ``--plane-only`` moves it onto the plane only (``endpoints.head_to_tip = false``).
 """
 from __future__ import annotations
 
@@ -357,9 +358,13 @@ def main() -> None:
     ap.add_argument("--img", default=None, help="draw DIR/head_click_NAME.png of the worst mesh")
     ap.add_argument("--img-mesh", default=None, help="draw that mesh's worst click instead")
     ap.add_argument("--clicks", action="store_true", help="also print one row per click")
-    ap.add_argument("--keep-click", action="store_true",
-                    help="run each click where it is, not moved onto the mirror plane "
-                         "(endpoints.head_on_plane = false)")
+    how = ap.add_mutually_exclusive_group()
+    how.add_argument("--keep-click", action="store_true",
+                     help="run each click where it is, not moved to the tip of the head and onto the "
+                          "mirror plane (endpoints.head_on_plane = false)")
+    how.add_argument("--plane-only", action="store_true",
+                     help="move each click onto the mirror plane only, not to the tip of the head "
+                          "(endpoints.head_to_tip = false)")
     a = ap.parse_args()
     radii = [float(r) for r in a.radius.split(",") if r.strip()]
     if not radii or any(not r > 0 for r in radii):
@@ -374,6 +379,8 @@ def main() -> None:
     config = {"skinning": {"name": "none"}, "export": {"formats": ["json"]}}
     if a.keep_click:
         config["endpoints"] = {"name": "auto", "head_on_plane": False}
+    elif a.plane_only:
+        config["endpoints"] = {"name": "auto", "head_to_tip": False}
     pipe = Pipeline(config)
     t0 = time.perf_counter()
     ms = []
@@ -385,7 +392,8 @@ def main() -> None:
 
     print(f"radius {', '.join(f'{100 * r:g} %' for r in radii)} of the model's size; target: every "
           f"joint within {TARGET:g} %" + ("; clicks kept where they are (endpoints.head_on_plane = false)"
-                                          if a.keep_click else "") + "\n")
+                                          if a.keep_click else "; clicks moved onto the mirror plane only "
+                                          "(endpoints.head_to_tip = false)" if a.plane_only else "") + "\n")
     print("| mesh | kind | vertices | parts | reference: template (joints) | clicks | farthest click % | "
           "same template | same joints | within 2 % | within 2 % matched | worst joint % | mean of worst % | "
           "worst by name % | worst matched % | mean CD-J2J % | failed |")
