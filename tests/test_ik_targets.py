@@ -10,7 +10,7 @@ from skelframe_plugins.lib.skin_weights import attach_effectors, deforming_joint
 def _joined(name, load_shared):
     mesh, row = load_shared(name)
     sk = read_skeleton(row["truth"])
-    P = attach_effectors(sk.joints, sk.parents, deforming_joints(sk), mesh.vertices, mesh.faces)
+    P = attach_effectors(sk.joints, sk.parents, deforming_joints(sk), mesh.vertices, mesh.edge_graph)
     return sk, P, {(sk.names[i], sk.names[P[i]]) for i in range(sk.n_joints) if P[i] != sk.parents[i]}
 
 

@@ -684,7 +684,7 @@ def extend_leaves(table: BoneTable, vertices: np.ndarray, faces: np.ndarray) -> 
     return out
 
 
-def attach_effectors(joints, parents, deforms, vertices, faces) -> np.ndarray:
+def attach_effectors(joints, parents, deforms, vertices, edge_graph) -> np.ndarray:
     """Parents with every inverse-kinematics target joined to the end of the limb it ends.
 
     Game rigs hang a foot from the root (or make it a root of its own) so that an IK solver
@@ -709,7 +709,8 @@ def attach_effectors(joints, parents, deforms, vertices, faces) -> np.ndarray:
     parents : (j,) int
     deforms : (j,) bool or None
     vertices : (n, 3) float
-    faces : (m, 3) int
+    edge_graph : (n, n) scipy.sparse matrix
+        Edge lengths of the mesh (``Mesh.edge_graph``), for the distances along the surface.
 
     Returns
     -------
@@ -724,8 +725,7 @@ def attach_effectors(joints, parents, deforms, vertices, faces) -> np.ndarray:
     j = len(C)
     d = np.ones(j, dtype=bool) if deforms is None else np.asarray(deforms, dtype=bool)
     V = np.asarray(vertices, dtype=np.float64)
-    F = np.asarray(faces, dtype=np.int64)
-    if j < 2 or len(F) == 0:
+    if j < 2 or edge_graph.nnz == 0:
         return P
     children = [[] for _ in range(j)]
     for q in range(j):
@@ -745,12 +745,8 @@ def attach_effectors(joints, parents, deforms, vertices, faces) -> np.ndarray:
             q = P[q]
         return out
 
-    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
-    w = np.linalg.norm(V[e[:, 0]] - V[e[:, 1]], axis=1)
-    G = sp.coo_matrix((w, (e[:, 0], e[:, 1])), shape=(len(V), len(V))).tocsr()
-    G = G.maximum(G.T)
     _, nv = cKDTree(V).query(C)
-    D = dijkstra(G, directed=False, indices=nv[targets])[:, nv[leaves]]      # (targets, leaves)
+    D = dijkstra(edge_graph, directed=False, indices=nv[targets])[:, nv[leaves]]      # (targets, leaves)
     tol = 1e-6 * float(np.max(V.max(axis=0) - V.min(axis=0)) or 1.0)
     for ti, f in enumerate(targets):
         own = {f, *children[f]}

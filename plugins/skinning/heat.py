@@ -82,7 +82,7 @@ class HeatSkinning(Skinner):
         deforms = deforming_joints(skeleton)
         parents = skeleton.parents
         if mesh.n_faces:     # IK targets hung from the root end the limb they belong to
-            parents = attach_effectors(skeleton.joints, parents, deforms, mesh.vertices, mesh.faces)
+            parents = attach_effectors(skeleton.joints, parents, deforms, mesh.vertices, mesh.edge_graph)
         table = BoneTable(skeleton.joints, parents, deforms)
         if mesh.n_faces:
             table = extend_leaves(table, mesh.vertices, mesh.faces)
