@@ -329,6 +329,10 @@ def _cmd_skin(args) -> int:
         k = used.get("max_influences_used", "?")
         print(f"skinning {ran['name']}: {used.get('joints_weighted', '?')} of {skel.n_joints} joints weighted, "
               f"up to {k} influence{'' if k == 1 else 's'} per vertex, {skin_s:.2f} s")
+        if used.get("placement_roots"):
+            names = ", ".join(used["placement_roots"])
+            print(f"skinning {ran['name']}: no weight for {names}: a root outside the body, the rig's place on "
+                  f"the floor (skinning.placement_roots = \"as_flagged\" to weight it as flagged)")
     for f in files:
         print(f"wrote {f}")
     return 0

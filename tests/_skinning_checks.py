@@ -37,10 +37,16 @@ def empty_bone_owners(rig: Rig) -> list:
     """Joints that own a bone of positive length (or a point bone) and got no weight anywhere.
 
     The bones are :class:`~skelframe_plugins.lib.skin_weights.BoneTable`'s: a deforming joint
-    left without a bone has a point bone there, so it must get weight too.
+    left without a bone has a point bone there, so it must get weight too. A root the stage
+    reports as the rig's placement (``info["placement_roots"]``, heat) does not deform.
     """
     sk = rig.skeleton
-    table = sw.BoneTable(sk.joints, sk.parents, sw.deforming_joints(sk))
+    deforms = sw.deforming_joints(sk)
+    placed = rig.info.get("placement_roots", []) if isinstance(rig.info, dict) else []
+    if placed:
+        deforms = (np.ones(sk.n_joints, dtype=bool) if deforms is None else deforms.copy())
+        deforms[[sk.names.index(q) for q in placed]] = False
+    table = sw.BoneTable(sk.joints, sk.parents, deforms)
     real = (np.linalg.norm(table.b - table.a, axis=1) > 0) | (table.bone[:, 0] == table.bone[:, 1])
     top = rig.weights.max(axis=0).toarray().ravel()
     return [sk.names[q] for q in np.unique(table.owner[real]) if top[q] == 0]

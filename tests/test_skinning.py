@@ -145,7 +145,7 @@ def test_each_part_is_solved_on_its_own():
     assert W[:len(a_v), 3:].max() == 0 and W[len(a_v):, 1:3].max() == 0
 
 
-def test_a_part_that_sees_no_bone_is_bound_rigidly():
+def test_a_part_hidden_from_every_bone_is_looked_at_alone():
     body_v, body_f = capsule()
     shell_v, shell_f = capsule(center=(3.0, 0, 0), radii=(0.6, 0.6, 0.6), subdiv=2)
     core_v, core_f = capsule(center=(3.0, 0, 0), radii=(0.2, 0.2, 0.2), subdiv=2)
@@ -154,14 +154,17 @@ def test_a_part_that_sees_no_bone_is_bound_rigidly():
     mesh = Mesh(np.vstack([p[0] for p in parts]), np.vstack([p[1] + s for p, s in zip(parts, start)]))
     sk = two_bone_chain()
     rigid = stage("rigid").run(mesh, sk).weights
-    # blocked by every triangle: the shell and the core (inside the shell) see no bone
-    rig = stage("heat", visibility="mesh").run(mesh, sk)
-    assert rig.info["rigid_components"] == 2 and rig.info["rigid_vertices"] == start[3] - start[1]
-    outer = slice(start[1], start[3])
-    assert (rig.weights[outer] != rigid[outer]).nnz == 0
+    # blocked by every triangle (the default), the shell and the core (inside the shell) see
+    # no bone: each is then looked at alone, blocked by its own triangles, and heated
+    rig = stage("heat").run(mesh, sk)
+    assert rig.info["hidden_parts"] == 2 and rig.info["rigid_vertices"] == 0
     assert np.diff(rig.weights.indptr)[: start[1]].max() > 1          # the body is smooth
-    # blocked by its own part only: each part sees the bones
-    assert stage("heat").run(mesh, sk).info["rigid_vertices"] == 0
+    # blocked by its own part only everywhere: the two hidden parts get the same weights
+    own = stage("heat", visibility="part").run(mesh, sk)
+    assert own.info["hidden_parts"] == 0 and own.info["rigid_vertices"] == 0
+    outer = slice(start[1], start[3])
+    np.testing.assert_allclose(rig.weights[outer].toarray(), own.weights[outer].toarray(), atol=1e-12)
+    assert (rig.weights[outer] != rigid[outer]).nnz > 0               # smooth, not the rigid fallback
     # the library's fallback with a visibility test that sees nothing for the core
     table = sw.BoneTable(sk.joints, sk.parents)
     see_all = sw.segment_visibility(mesh.vertices, mesh.faces, mesh.components[1])

@@ -43,7 +43,7 @@ from skelframe_plugins.lib.distances import point_segment_distances
 
 __all__ = ["BoneTable", "bone_table", "empty_weights", "deforming_joints", "nearest_bones", "rigid_joint", "one_hot", "barycentric_mass",
            "segment_visibility", "nearest_visible_bones", "adopt_orphans", "heat_weights", "limit_influences",
-           "check_skinning_inputs", "attach_effectors", "CHUNK"]
+           "check_skinning_inputs", "attach_effectors", "placement_roots", "CHUNK"]
 
 #: points per block in the distance computations, so memory stays ``O(CHUNK * bones)``
 CHUNK = 32768
@@ -413,7 +413,7 @@ def empty_weights(points: np.ndarray, table: BoneTable, info: dict) -> tuple[np.
 
 def heat_weights(L: sp.spmatrix, mass: np.ndarray, points: np.ndarray, table: BoneTable, visible,
                  components: tuple[int, np.ndarray], *, c: float = 1.0, solver: str = "auto",
-                 min_distance: float | None = None):
+                 min_distance: float | None = None, hidden_visible=None):
     """Bone heat weights (Baran & Popović 2007), every connected component solved.
 
     For every joint ``q`` that receives heat, solve ``(-Δ + H) w_q = H p_q`` on the surface:
@@ -466,6 +466,11 @@ def heat_weights(L: sp.spmatrix, mass: np.ndarray, points: np.ndarray, table: Bo
     min_distance : float, optional
         Distances are clamped to at least this (a vertex on a bone); default 1e-6 of the
         bounding box.
+    hidden_visible : callable, optional
+        A second visibility test, for the components in which no vertex sees its nearest
+        bone with ``visible`` (the heat stage's ``visibility = "mesh"``: any triangle blocks,
+        and then a part hidden under others is looked at alone, blocked by its own triangles
+        only). Default: none, such a component is bound rigidly.
 
     Returns
     -------
@@ -475,19 +480,35 @@ def heat_weights(L: sp.spmatrix, mass: np.ndarray, points: np.ndarray, table: Bo
         ``rigid_vertices`` (bound rigidly: their component saw no bone), ``rigid_components``,
         ``unseen_vertices`` (see none of their nearest bones, weighted by diffusion),
         ``solved_joints``,
-        ``adopted`` (joints heated through an adopted vertex, :func:`adopt_orphans`).
+        ``adopted`` (joints heated through an adopted vertex, :func:`adopt_orphans`),
+        ``hidden_parts`` (components heated through ``hidden_visible``).
     """
     from skelframe_plugins.lib.laplacian import factorize
 
     points = np.asarray(points, dtype=np.float64)
     n, j = len(points), table.n_joints
     W, info = empty_weights(points, table, {"rigid_vertices": 0, "rigid_components": 0,
-                                            "unseen_vertices": 0, "solved_joints": 0, "adopted": 0})
+                                            "unseen_vertices": 0, "solved_joints": 0, "adopted": 0,
+                                            "hidden_parts": 0})
     if n == 0 or table.n_bones == 0:
         return W, info
     if min_distance is None:
         min_distance = 1e-6 * float(np.max(points.max(axis=0) - points.min(axis=0)) or 1.0)
     dist, rows, bones = nearest_visible_bones(points, table, visible)
+    count, label = components
+    if hidden_visible is not None:
+        # a part in which no vertex sees its nearest bone (a plate under another plate, an
+        # eye behind its lid) is looked at again with the second test, its own triangles only
+        lit = np.zeros(count, dtype=bool)
+        lit[label[rows]] = True
+        dark = np.nonzero(~lit[label])[0]
+        if len(dark):
+            d2, r2, b2 = nearest_visible_bones(points[dark], table, lambda i, x: hidden_visible(dark[i], x))
+            dist[dark] = d2
+            rows, bones = np.concatenate([rows, dark[r2]]), np.concatenate([bones, b2])
+            order = np.lexsort((bones, rows))                 # ascending vertex, then bone
+            rows, bones = rows[order], bones[order]
+            info["hidden_parts"] = int(len(np.unique(label[dark[r2]]))) if len(r2) else 0
     more_r, more_b = adopt_orphans(points, table, visible, dist, rows, bones)
     info["adopted"] = int(len(more_r))
     rows, bones = np.concatenate([rows, more_r]), np.concatenate([bones, more_b])
@@ -503,7 +524,6 @@ def heat_weights(L: sp.spmatrix, mass: np.ndarray, points: np.ndarray, table: Bo
     target = _target_joint(points[rows], table, bones)
     P = sp.csr_matrix((heat / H[rows], (rows, target)), shape=(n, j))
 
-    count, label = components
     heated = np.zeros(count, dtype=bool)
     heated[label[MH > 0]] = True
     solve = heated[label]
@@ -771,3 +791,65 @@ def attach_effectors(joints, parents, deforms, vertices, edge_graph) -> np.ndarr
                 continue
         P[f] = q
     return P
+
+
+def placement_roots(joints, parents, deforms, vertices, faces, max_samples: int = 20000) -> np.ndarray:
+    """Root joints that place the rig in the scene rather than move the body: none of its flesh.
+
+    Game and DCC rigs start at a root on the floor between the feet (or at the scene's
+    origin) that carries the character around; glTF lists it among the skin's joints, so its
+    file calls it deforming, but it is no pivot of the body: the bones from it to the pelvis
+    and to IK-placed feet run through the air, and heat from them would take the feet and the
+    belly from the legs. A root is such a placement root when it lies outside the body's
+    volume (generalized winding number below ½ in magnitude, so an inside-out mesh counts as
+    well) *and* farther from the surface than half the flesh is thick (the median distance
+    from the surface to the nearest bone): the root of a skeleton embedded in the mesh (a
+    pelvis at a contour centre) lies inside, or just outside where the surface is concave.
+
+    Parameters
+    ----------
+    joints : (j, 3) float
+    parents : (j,) int
+        -1 for a root.
+    deforms : (j,) bool or None
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    max_samples : int
+        Vertices the flesh's median thickness is measured on (evenly spaced by index, so the
+        answer is deterministic and the cost bounded on a million-vertex mesh).
+
+    Returns
+    -------
+    (j,) bool
+        True for every placement root that ``deforms`` flags as deforming. All False without
+        faces, or when no other joint deforms (a one-joint skeleton keeps its joint).
+    """
+    from skelframe_plugins.lib.winding import winding_numbers
+
+    C = np.asarray(joints, dtype=np.float64)
+    P = np.asarray(parents, dtype=np.int64)
+    j = len(C)
+    d = np.ones(j, dtype=bool) if deforms is None else np.asarray(deforms, dtype=bool)
+    out = np.zeros(j, dtype=bool)
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(faces, dtype=np.int64)
+    roots = np.nonzero((P < 0) & d)[0]
+    table = BoneTable(C, P, d)
+    if len(roots) == 0 or len(F) == 0 or len(V) == 0 or table.n_bones == 0:
+        return out
+    try:
+        import open3d as o3d
+    except ImportError as exc:
+        raise StageError(f"skinning: the placement-root test needs open3d ({exc})") from None
+    roots = roots[np.abs(winding_numbers(C[roots], V, F)) < 0.5]          # outside the body
+    if len(roots) == 0:
+        return out
+    sample = V[np.linspace(0, len(V) - 1, min(len(V), int(max_samples))).astype(np.int64)]
+    flesh = float(np.median(point_segment_distances(sample, table.a, table.b).min(axis=1)))
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(F.astype(np.uint32)))
+    gap = scene.compute_distance(o3d.core.Tensor(C[roots].astype(np.float32))).numpy().astype(np.float64)
+    out[roots[gap > 0.5 * flesh]] = True
+    if not (d & ~out).any():
+        out[:] = False
+    return out

@@ -11,6 +11,14 @@ creasing; each part of a many-part mesh is solved on its own, and a part where n
 its nearest bone is bound rigidly, so no vertex is ever left without weight (Blender's
 "failed to find solution for one or more bones" cannot happen here).
 
+What blocks the view (``visibility``): by default any triangle of the mesh, as in Pinocchio
+and Blender; a part that no bone can see that way (a plate under another plate, an eye
+behind its lid) is then looked at alone, blocked by its own triangles only. ``"part"`` uses
+the own-part test for every vertex. Which joints take weight: the skeleton's ``deforms``
+flags, less its placement roots (``placement_roots = "no_weight"``): a root outside the body,
+farther from it than half the flesh is thick, is the rig's place on the floor, not a joint
+of the body (:func:`skelframe_plugins.lib.skin_weights.placement_roots`).
+
 ``c = 3`` by default, not the paper's 1: it is about the scaling of Pinocchio's operator, whose
 weights are crisper, and it was the best of 1, 2, 3 and 5 against the artists' weights when
 chosen on either half of the rigged dev models, and better than 1 on the other half
@@ -36,13 +44,18 @@ from skelframe_plugins.toolkit.params import check_pruning
 from skelframe_plugins.lib.laplacian import LAPLACIANS, laplacian
 from skelframe_plugins.lib.skin_weights import (BoneTable, attach_effectors, barycentric_mass,
                                                  check_skinning_inputs, deforming_joints, extend_leaves,
-                                                 heat_weights, limit_influences, segment_visibility)
+                                                 heat_weights, limit_influences, placement_roots,
+                                                 segment_visibility)
 
-__all__ = ["HeatSkinning", "VISIBILITY", "SOLVERS"]
+__all__ = ["HeatSkinning", "VISIBILITY", "SOLVERS", "PLACEMENT_ROOTS"]
 
-#: ``part``: a segment from a vertex to a bone is blocked only by the vertex's own part
-#: (connected component); ``mesh``: by any triangle of the mesh
-VISIBILITY = ("part", "mesh")
+#: ``mesh``: a segment from a vertex to a bone is blocked by any triangle of the mesh, and a
+#: part in which no vertex sees its nearest bone that way (a plate under another) is looked
+#: at alone, as with ``part``; ``part``: only by the vertex's own part (connected component)
+VISIBILITY = ("mesh", "part")
+#: ``no_weight``: a root outside the body (the rig's placement on the floor) gets no weight,
+#: whatever the skeleton's ``deforms`` flags say; ``as_flagged``: the flags decide
+PLACEMENT_ROOTS = ("no_weight", "as_flagged")
 #: the factoring solvers of skelframe_plugins.lib.laplacian (one factorisation, one
 #: back-substitution per joint)
 SOLVERS = ("auto", "cholmod", "superlu-mmd", "superlu-colamd")
@@ -54,11 +67,13 @@ class HeatSkinning(Skinner):
     name = "heat"
 
     def __init__(self, max_influences: int = 4, min_weight: float = 0.01, c: float = 3.0,
-                 visibility: str = "part", laplacian: str = "intrinsic", solver: str = "auto"):
+                 visibility: str = "mesh", placement_roots: str = "no_weight", laplacian: str = "intrinsic",
+                 solver: str = "auto"):
         self.max_influences = max_influences
         self.min_weight = min_weight
         self.c = c
         self.visibility = visibility
+        self.placement_roots = placement_roots
         self.laplacian = laplacian
         self.solver = solver
 
@@ -69,6 +84,8 @@ class HeatSkinning(Skinner):
                     "c", "a positive number")
         self._check(isinstance(self.visibility, str) and self.visibility in VISIBILITY,
                     "visibility", " or ".join(repr(v) for v in VISIBILITY))
+        self._check(isinstance(self.placement_roots, str) and self.placement_roots in PLACEMENT_ROOTS,
+                    "placement_roots", " or ".join(repr(v) for v in PLACEMENT_ROOTS))
         self._check(isinstance(self.laplacian, str) and self.laplacian in LAPLACIANS,
                     "laplacian", " or ".join(repr(v) for v in LAPLACIANS))
         self._check(isinstance(self.solver, str) and self.solver in SOLVERS,
@@ -83,6 +100,13 @@ class HeatSkinning(Skinner):
         parents = skeleton.parents
         if mesh.n_faces:     # IK targets hung from the root end the limb they belong to
             parents = attach_effectors(skeleton.joints, parents, deforms, mesh.vertices, mesh.edge_graph)
+        still = np.zeros(skeleton.n_joints, dtype=bool)
+        if mesh.n_faces and self.placement_roots == "no_weight":
+            # after the IK join: a foot hung from a floor root still ends its leg
+            still = placement_roots(skeleton.joints, parents, deforms, mesh.vertices, mesh.faces)
+            if still.any():
+                deforms = (np.ones(skeleton.n_joints, dtype=bool) if deforms is None else deforms.copy())
+                deforms[still] = False
         table = BoneTable(skeleton.joints, parents, deforms)
         if mesh.n_faces:
             table = extend_leaves(table, mesh.vertices, mesh.faces)
@@ -94,10 +118,25 @@ class HeatSkinning(Skinner):
         pts = mesh.vertices
         extent = np.stack([np.minimum(pts.min(axis=0), skeleton.joints.min(axis=0)),
                            np.maximum(pts.max(axis=0), skeleton.joints.max(axis=0))]) if n else None
-        visible = (segment_visibility(pts, mesh.faces, mesh.components[1] if self.visibility == "part" else None,
-                                      extent) if n and table.n_bones else None)
+        visible = hidden = None
+        if n and table.n_bones:
+            def own_part():
+                return segment_visibility(pts, mesh.faces, mesh.components[1], extent)
+
+            if self.visibility == "part":
+                visible = own_part()
+            else:
+                visible = segment_visibility(pts, mesh.faces, None, extent)
+                if mesh.components[0] > 1:      # one part: its own triangles are all of them
+                    cache = []
+
+                    def hidden(i, x):           # built only if some part is hidden
+                        if not cache:
+                            cache.append(own_part())
+                        return cache[0](i, x)
         W, info = heat_weights(L, barycentric_mass(pts, mesh.faces), pts, table, visible, mesh.components,
-                               c=float(self.c), solver=self.solver)
+                               c=float(self.c), solver=self.solver, hidden_visible=hidden)
+        info["placement_roots"] = [skeleton.names[q] for q in np.nonzero(still)[0]]
         weights = limit_influences(W, int(self.max_influences), float(self.min_weight))
         counts = np.diff(weights.indptr)
         info["max_influences_used"] = int(counts.max(initial=0))
