@@ -1,6 +1,7 @@
 """Every dev mesh with an artist's skeleton: run, evaluate, picture (docs/evaluation.md).
 
-    .venv/bin/python benchmarks/eval_dev_meshes.py [--img docs/img] [--template auto] [--peer pygel3d] [NAME ...]
+    .venv/bin/python benchmarks/eval_dev_meshes.py [--img docs/img] [--template auto] [--peer pygel3d]
+        [--set TABLE.KEY=VALUE ...] [NAME ...]
 
 Prints a markdown table of the figures, grouped by the kind of character MANIFEST.md gives,
 with the template expected for that kind beside the one chosen, a mean per kind and over
@@ -27,6 +28,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import ROOT, SHARED, manifest_rows  # noqa: E402
+
+from skelframe.config import apply_overrides  # noqa: E402
 
 
 def heads() -> dict:
@@ -62,6 +65,9 @@ def main() -> None:
     ap.add_argument("--img", default=str(ROOT / "docs" / "img"),
                     help="folder for the eval_<model>.png pictures (made if missing; default docs/img)")
     ap.add_argument("--template", default="auto")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="a setting of the runs, as skelframe run --set takes it (repeatable), "
+                         "e.g. template.quadruped.back=0.4")
     _peer_args(ap)
     ap.add_argument("names", nargs="*", help="only these models (default: every rigged one)")
     a = ap.parse_args()
@@ -95,7 +101,8 @@ def main() -> None:
         mesh_path = SHARED / "meshes" / f"{name}.ply"
         mesh = load_mesh(mesh_path)
         truth = read_skeleton(SHARED / "skeletons" / f"{name}.json")
-        pipe = Pipeline({"template": {"name": a.template}, "export": {"formats": ["json"]}})
+        pipe = Pipeline(apply_overrides({"template": {"name": a.template}, "export": {"formats": ["json"]}},
+                                        a.overrides))
         ours = pred = None
         t0 = time.perf_counter()
         try:

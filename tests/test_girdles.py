@@ -32,3 +32,15 @@ def test_husky_hind_legs_and_tail_make_a_quadruped(load_shared):
     names = set(sk.names)
     assert {"toe_l", "toe_r", "hand_l", "hand_r", "tail_01"} <= names
     assert not [d for d in res.info["dropped_endpoints"] if d["stage"] != "graph"]
+
+
+def test_bull_front_legs_are_alike_by_length_and_make_a_quadruped(load_shared):
+    # the paper's Dirichlet values leave the bull's front legs almost flat in f (0.05 and 0.09
+    # of 10): alike by the length of their centre lines, they are the front girdle
+    mesh, row = load_shared("q_bull")
+    res = Pipeline({"export": {"formats": ["json"]}}).run(mesh, head=row["head"])
+    sk = res.skeleton
+    assert sk.template == "quadruped", res.info["template"]
+    assert {"hand_l", "hand_r", "toe_l", "toe_r"} <= set(sk.names)
+    first = res.info["template"]["candidates"]["quadruped"]["class_sizes"][0]
+    assert first[0] == 2

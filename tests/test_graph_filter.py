@@ -6,7 +6,7 @@ import pytest
 from skelframe.artifacts import Mesh
 from skelframe_plugins.lib.graph_filter import (auto_threshold, contract_interior, multiresolution, prune_leaves,
                                            splice_node)
-from skelframe_plugins.lib.symmetry import symmetry_axis
+from skelframe_plugins.lib.symmetry import branch_signature, symmetry_axis
 
 
 def graph(nodes: dict, arcs: list) -> nx.MultiGraph:
@@ -91,6 +91,31 @@ def test_algorithm_1_tail_is_told_from_hind_legs_by_extent():
                 {h: 0, s: 1, f_l: 2, f_r: 2.05, p: 1.8, h_l: 2.8, h_r: 2.85, t: 4.5})
     sym = symmetry_axis(T, h, f)
     assert sym["nodes"] == [h, s, p, t]
+
+
+def test_algorithm_1_pairs_limbs_by_their_length_when_it_is_given():
+    """A bull's front legs span 0.05 and 0.09 of f (the paper's Dirichlet values leave a limb
+    near the head almost flat in f), but they are as long as each other."""
+    h, s, f_l, f_r, p, h_l, h_r = range(7)
+    f = {h: 0, s: 5.85, f_l: 5.90, f_r: 5.94, p: 8.4, h_l: 10.43, h_r: 10.46}
+    T, f = tree([(h, s), (s, f_l), (s, f_r), (s, p), (p, h_l), (p, h_r)], f)
+    # in f the front legs are not alike (0.05 against 0.09): three singletons, two of them
+    # leaves, and the axis goes on through the trunk without a girdle there
+    in_f = symmetry_axis(T, h, f)
+    assert in_f["steps"][0]["class_sizes"] == [1, 1, 1]
+    lengths = {frozenset(e): x for e, x in {(h, s): 3.4, (s, f_l): 1.19, (s, f_r): 1.28, (s, p): 6.3,
+                                            (p, h_l): 2.19, (p, h_r): 2.17}.items()}
+    by_length = symmetry_axis(T, h, f, length=lambda u, w: lengths[frozenset((u, w))])
+    assert [st["class_sizes"] for st in by_length["steps"]] == [[2, 1], [2]]
+    assert by_length["nodes"] == [h, s, p]
+
+
+def test_a_branch_length_adds_up_along_a_chain():
+    # a leg whose arc was cut in two by a degree-2 node is as long as its two pieces
+    T, f = tree([(0, 1), (1, 2), (2, 3), (1, 4)], {0: 0, 1: 1, 2: 1.5, 3: 2, 4: 2})
+    L = {frozenset((1, 2)): 0.5, frozenset((2, 3)): 0.7, frozenset((1, 4)): 1.2, frozenset((0, 1)): 1}
+    assert branch_signature(T, 2, 1, f, lambda u, w: L[frozenset((u, w))]) == (0, 1, 1.2)
+    assert branch_signature(T, 2, 1, f) == (0, 1, 1.0)
 
 
 def test_algorithm_1_reports_radial_symmetry():

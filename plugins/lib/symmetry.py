@@ -1,10 +1,18 @@
 """Symmetry axis of a contour tree rooted at the head (paper section 3.2, Algorithm 1).
 
 Hypothesis 3 of the paper calls two subtrees isomorphic when they have the same depth and
-roots of equal degree; it allows more conditions. We add one: their extents in ``f`` (how
-far each branch reaches from the branching node) agree within a tolerance, which tells a
-tail from two hind legs when all three are leaves. A class of more than two members is a
-radial symmetry (the octopus: 8).
+roots of equal degree; it allows more conditions. We add one: their extents (how far each
+branch reaches from the branching node) agree within a tolerance, which tells a tail from
+two hind legs when all three are leaves. A class of more than two members is a radial
+symmetry (the octopus: 8).
+
+The extent is a length along the body when the caller can measure one (the body analysis
+of ``skelframe_plugins.toolkit.body_graph`` passes the length of each arc's centre line):
+mirror limbs are alike in length, whatever the field does along them. With the paper's
+Dirichlet values (each extremity at its surface distance from the head) a limb near the
+head spans almost no range of ``f`` (a bull's front legs: 0.05 and 0.09 of a range of 10),
+so extents in ``f`` there are noise. Without lengths (the σ search, which tries many
+contractions and traces no contours) the extent is the range of ``f``.
 
 Where the paper stops (no unique singleton class), we go on in one case: when several
 branches are unpaired but only one of them is more than a leaf. An extremity found on one
@@ -29,12 +37,17 @@ def _skip_chain(T: nx.Graph, u, parent):
     return u, parent
 
 
-def branch_signature(T: nx.Graph, root, parent, f) -> tuple[int, int, float]:
-    """(depth, root degree, extent in f) of the subtree at ``root`` away from ``parent``.
+def branch_signature(T: nx.Graph, root, parent, f, length=None) -> tuple[int, int, float]:
+    """(depth, root degree, extent) of the subtree at ``root`` away from ``parent``.
 
     Depth counts branching levels: chains of degree-2 nodes (where a loop was cut, or a
     virtual split) are walked through, so they neither deepen a branch nor change its root.
+    The extent is how far the branch reaches from ``parent``: with ``length`` (a callable
+    ``length(u, w)`` giving the length of tree edge u-w), the longest path length from
+    ``parent`` into the branch; without it, the largest ``|f[u] - f[parent]|`` in it.
     """
+    if length is not None:
+        return _length_signature(T, root, parent, length)
     f0 = f[parent]
     root, parent = _skip_chain(T, root, parent)
     depth = 0
@@ -50,6 +63,31 @@ def branch_signature(T: nx.Graph, root, parent, f) -> tuple[int, int, float]:
                 extent = max(extent, abs(f[w] - f0))
                 stack.append((x, px, d + 1))
     return depth, T.degree(root), extent
+
+
+def _length_signature(T: nx.Graph, root, parent, length) -> tuple[int, int, float]:
+    """:func:`branch_signature` with the extent as the longest path length from ``parent``."""
+    reach = {root: float(length(parent, root))}
+
+    def chain(u, p):          # _skip_chain, adding up the lengths it walks
+        while T.degree(u) == 2:
+            (w,) = [x for x in T.neighbors(u) if x != p]
+            reach[w] = reach[u] + float(length(u, w))
+            p, u = u, w
+        return u, p
+
+    root, parent = chain(root, parent)
+    depth = 0
+    stack = [(root, parent, 0)]
+    while stack:
+        u, p, d = stack.pop()
+        depth = max(depth, d)
+        for w in T.neighbors(u):
+            if w != p:
+                reach[w] = reach[u] + float(length(u, w))
+                x, px = chain(w, u)
+                stack.append((x, px, d + 1))
+    return depth, T.degree(root), max(reach.values())
 
 
 def _classes(sigs: list, tol: float) -> list[list[int]]:
@@ -74,7 +112,7 @@ def _classes(sigs: list, tol: float) -> list[list[int]]:
     return out
 
 
-def symmetry_axis(T: nx.Graph, head, f: dict, tol: float = DEFAULT_TOLERANCE) -> dict:
+def symmetry_axis(T: nx.Graph, head, f: dict, tol: float = DEFAULT_TOLERANCE, length=None) -> dict:
     """Algorithm 1: the arcs on the symmetry axis, from the head.
 
     Parameters
@@ -87,6 +125,9 @@ def symmetry_axis(T: nx.Graph, head, f: dict, tol: float = DEFAULT_TOLERANCE) ->
         Node -> value of the field.
     tol : float
         Relative tolerance on branch extents (see module docstring).
+    length : callable, optional
+        ``length(u, w)``: the length of tree edge u-w along the body; branch extents are
+        then path lengths (:func:`branch_signature`), else extents in ``f``.
 
     Returns
     -------
@@ -110,7 +151,7 @@ def symmetry_axis(T: nx.Graph, head, f: dict, tol: float = DEFAULT_TOLERANCE) ->
         nbrs = sorted(w for w in T.neighbors(cur) if w != prev)
         if not nbrs:
             break
-        sigs = [branch_signature(T, w, cur, f) for w in nbrs]
+        sigs = [branch_signature(T, w, cur, f, length) for w in nbrs]
         classes = _classes(sigs, tol)
         sizes = sorted((len(c) for c in classes), reverse=True)
         steps.append({"node": cur, "class_sizes": sizes,

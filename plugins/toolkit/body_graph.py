@@ -268,6 +268,39 @@ def _virtual(mesh, values, e, node, fallback) -> np.ndarray:
     return fallback.copy() if c is None else c
 
 
+def _arc_lengths(mesh, values, G, T):
+    """``length(u, w)``: the length of arc u-w along its centre line, for the symmetry search.
+
+    The polyline through the arc's end points (where it meets a branching node: its first
+    contour's centre there, :func:`_virtual`; a leaf's own vertex) and the centres of its
+    contours at 8 levels evenly between its two end levels. Mirror limbs are alike in this
+    length whatever the field does along them (:mod:`skelframe_plugins.lib.symmetry`).
+    Computed on demand, once per arc.
+    """
+    ends: dict = {}
+    lengths: dict = {}
+
+    def end(e, u):
+        if T.degree(u) <= 1:
+            return mesh.vertices[G.nodes[u]["vertex"]]
+        key = (u, e["lo"], e["hi"])
+        if key not in ends:
+            ends[key] = _virtual(mesh, values, e, u, mesh.vertices[G.nodes[u]["vertex"]])
+        return ends[key]
+
+    def length(u, w):
+        key = (min(u, w), max(u, w))
+        if key not in lengths:
+            (e,) = G[u][w].values()
+            lo, hi = e["f_lo"], e["f_hi"]
+            c, _ = arc_centres(mesh, values, e, lo + (hi - lo) * (np.arange(1, 9) / 9.0))
+            pts = np.vstack([end(e, e["lo"])[None], c[np.all(np.isfinite(c), axis=1)], end(e, e["hi"])[None]])
+            lengths[key] = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+        return lengths[key]
+
+    return length
+
+
 def analyse_graph(mesh, field, cg, store: dict | None = None) -> BodyGraph:
     """Cut loops, find the symmetry axis, embed nodes and virtual nodes (sections 3.1-3.3).
 
@@ -318,7 +351,7 @@ def _analyse(mesh, field, cg, symmetry_tolerance: float) -> BodyGraph:
     T = nx.Graph()
     T.add_nodes_from(G.nodes)
     T.add_edges_from((u, v) for u, v in G.edges())
-    sym = symmetry_axis(T, head, f, symmetry_tolerance)
+    sym = symmetry_axis(T, head, f, symmetry_tolerance, _arc_lengths(mesh, values, G, T))
     axis = sym["nodes"]
     on_axis = set(axis)
     axis_arcs = {frozenset((axis[i], axis[i + 1])) for i in range(len(axis) - 1)}
