@@ -19,6 +19,46 @@ from skelframe_plugins.toolkit.body_graph import analyse_graph
 from skelframe_plugins.toolkit.params import is_int
 
 
+def rings_its_hub(body, node, arms) -> bool:
+    """Whether the branches ``arms`` radiate all around ``node``, as a ring of arms does.
+
+    The caller passes every branch of the node but the body's way to the head: the arms of
+    an octopus that the symmetry search split into two classes still ring their hub together.
+
+    The middle of each arm's centre line is taken, and the plane that fits those points best
+    (the plane of the ring: perpendicular to a squid's arms, which all point forward; the
+    floor of an octopus whose arms lie spread). A ring surrounds its hub: the node, seen in
+    that plane, lies inside the convex hull of the arms' middles. A fan of like branches
+    (tail feathers, the feathers of a wing, a hand's fingers) leaves its node at one side,
+    on that hull's boundary or outside it. No number: inside or not.
+
+    Parameters
+    ----------
+    body : BodyGraph
+    node : int
+        The node the class of like branches leaves.
+    arms : list of int
+        The first node of each branch.
+
+    Returns
+    -------
+    bool
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    mids = np.array([limb_line(body, node, w).at(0.5) for w in arms])          # (k, 3)
+    c = mids.mean(axis=0)
+    _, _, vt = np.linalg.svd(mids - c)
+    e1, e2 = vt[0], vt[1]                       # the ring's plane
+    flat = np.stack([(mids - c) @ e1, (mids - c) @ e2], axis=1)                  # (k, 2)
+    hub = np.array([(body.pos[node] - c) @ e1, (body.pos[node] - c) @ e2])
+    try:
+        eq = ConvexHull(flat).equations
+    except (QhullError, ValueError):
+        return False                            # the middles lie on a line: a fan
+    return bool(np.all(eq[:, :2] @ hub + eq[:, 2] < 0))
+
+
 def radial_class(body):
     """(node, members) of the largest symmetry class of more than two branches, or None."""
     best = None
@@ -70,7 +110,17 @@ class RadialTemplate(Template):
         if k <= 3:
             ev["why"] = (f"a class of {k} like branches is what a bilateral body shows too "
                          f"(a pair and a midline part)")
-        return max(0.0, (k - 3) / k), ev
+            return 0.0, ev
+        node = rc[0]
+        ax = body.axis
+        toward_head = ax[ax.index(node) - 1] if node in ax and ax.index(node) > 0 else None
+        around = [w for w in sorted(body.T.neighbors(node)) if w != toward_head]
+        ev["rings_its_hub"] = rings_its_hub(body, node, around)
+        if not ev["rings_its_hub"]:
+            ev["why"] = (f"its {k} like branches fan out to one side of their node (feathers, fingers), "
+                         f"they do not ring it")
+            return 0.0, ev
+        return (k - 3) / k, ev
 
     def run(self, mesh, field, graph, skeleton, context=None):
         body = analyse_graph(mesh, field, graph, RunContext.ensure(context).store(graph))
