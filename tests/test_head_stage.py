@@ -13,10 +13,10 @@ from skelframe import Pipeline, SkelframeError
 from skelframe.cli import main
 from skelframe.meshio import load_mesh
 from skelframe_plugins.head.shape import ShapeHeadFinder
-from skelframe_plugins.lib.ground import balance_margin, up_axis_from_ground
+from skelframe_plugins.lib.ground import up_axis_from_ground
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _meshes import torus, voxel_surface  # noqa: E402
+from _meshes import torus  # noqa: E402
 
 #: (x, y, z) -> (x, -z, y): a Y-up model turned Z-up, as a Z-up tool would save it
 Y_TO_Z = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
@@ -95,45 +95,6 @@ def test_up_axis_turns_with_the_model(fox):
     zup = fox.vertices @ Y_TO_Z.T
     assert up_axis_from_ground(zup, fox.faces).axis == "Z"
     assert up_axis_from_ground(zup, fox.faces, zup[148]).axis == "Z"
-
-
-def _leaning_body():
-    """A long slab (x 0..20, y 0..2, z 3..7) with two prongs under one end (z 0..3): with +Z
-    up it stands on two prong tips, its centre of mass far outside them; with +Y up it lies
-    on its flat side, one contact under its centre."""
-    solid = np.zeros((20, 2, 7), dtype=bool)
-    solid[:, :, 3:] = True
-    solid[15:16, :, :3] = True
-    solid[19:20, :, :3] = True
-    return voxel_surface(solid, jitter=0.01)
-
-
-def test_balance_margin_is_the_centre_of_mass_over_the_support():
-    v, f = _leaning_body()
-    from skelframe_plugins.lib.head_finder import surface_samples
-
-    P, _ = surface_samples(v, f, 6000, 0)
-    scale = float(np.ptp(v, axis=0).max())
-    assert balance_margin(P, np.array([0.0, 1.0, 0.0]), scale) > 0      # lying on its side
-    assert balance_margin(P, np.array([0.0, 0.0, 1.0]), scale) < -0.1   # the prongs are 4 units off
-
-
-def test_the_up_axis_is_one_the_body_balances_on():
-    v, f = _leaning_body()
-    up = up_axis_from_ground(v, f)
-    # more separate contacts with +Z up (two prongs against one side), but it would tip over
-    assert up.contacts["Z"]["contacts"] == 2 and up.contacts["Y"]["contacts"] == 1
-    assert up.contacts["Z"]["balanced"] is False and up.contacts["Y"]["balanced"] is True
-    assert up.axis == "Y" and "tip over" in up.how
-    # a table balances on its four legs and on its side: then the four legs decide
-    solid = np.zeros((10, 5, 10), dtype=bool)
-    solid[:, 3:, :] = True
-    for x, z in ((0, 0), (0, 8), (8, 0), (8, 8)):
-        solid[x:x + 2, :3, z:z + 2] = True
-    # (enough samples that a leg's sole is one cluster at the 3 % gap)
-    table = up_axis_from_ground(*voxel_surface(solid, jitter=0.01), n_samples=40000)
-    assert table.contacts["Y"]["balanced"] and table.contacts["Z"]["balanced"]
-    assert table.axis == "Y" and table.how == "4 separate floor contacts with +Y up, 1 with +Z up"
 
 
 def test_a_z_up_file_exported_with_auto_lands_y_up(tmp_path, capsys, fox):

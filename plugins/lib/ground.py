@@ -12,13 +12,6 @@ holds one broad patch of flank or back, or a lone nose, ear or tail tip. The axi
 the most separate contacts is up; on a tie, the one with the larger contact area (soles and
 hooves are flat, a tip is not).
 
-Before the contacts comes **balance**: a body at rest has its centre of mass over its
-support, the convex hull of what touches the floor (static equilibrium; the centre is the
-surface's centroid, so it needs no closed volume). A gorilla laid on its side touches the
-floor with a shoulder, a hip and a knee but would roll over; a dolphin stood on the two
-tips of its flukes would fall. An axis the body balances on beats one it does not; when it
-balances on both, or on neither, the contacts decide as above.
-
 The slab (:data:`CONTACT_SLAB`, 2 % of the model's size) is a sole's thickness on a
 character drawn to scale; two contacts are one when they are closer than
 :data:`CONTACT_GAP` (3 %), less than the gap between a biped's feet; a contact counts when
@@ -40,8 +33,8 @@ from scipy.spatial import cKDTree
 
 from skelframe_plugins.lib.head_finder import mesh_arrays, surface_samples
 
-__all__ = ["UpAxis", "up_axis_from_ground", "floor_contacts", "balance_margin", "CANDIDATES",
-           "CONTACT_SLAB", "CONTACT_GAP", "MIN_CONTACT_SHARE"]
+__all__ = ["UpAxis", "up_axis_from_ground", "CANDIDATES", "CONTACT_SLAB", "CONTACT_GAP",
+           "MIN_CONTACT_SHARE"]
 
 #: the candidate up axes, in the order ties are broken
 CANDIDATES = ("Y", "Z")
@@ -62,10 +55,8 @@ class UpAxis:
     axis : str
         ``"Y"`` or ``"Z"``.
     contacts : dict
-        Per candidate axis: ``{"contacts": int, "area": float, "balance": float,
-        "balanced": bool}``, the number of separate floor contacts, the share of the surface
-        samples in the floor slab and :func:`balance_margin` (``balanced`` when it is >= 0);
-        ``head_height`` too when a head was given.
+        Per candidate axis: ``{"contacts": int, "area": float}``, the number of separate
+        floor contacts and the share of the surface samples in the floor slab.
     how : str
         One sentence saying why.
     """
@@ -111,42 +102,8 @@ def floor_contacts(points: np.ndarray, up: np.ndarray, scale: float) -> tuple[in
     return contacts, len(touch) / len(points)
 
 
-def balance_margin(points: np.ndarray, up: np.ndarray, scale: float) -> float:
-    """How far inside its support the centre of mass stands, with ``up`` up.
-
-    Parameters
-    ----------
-    points : (n, 3) float
-        Surface samples, uniform by area: their mean is the surface's centroid.
-    up : (3,) float
-        Unit up direction, one of the coordinate axes.
-    scale : float
-        The model's size (largest bounding-box side).
-
-    Returns
-    -------
-    float
-        Distance, as a fraction of ``scale``, from the centroid's projection on the floor to
-        the boundary of the convex hull of the floor-slab samples: positive inside (the body
-        stands), negative outside (it would tip over). A support of fewer than three samples,
-        or of samples on a line, has no inside: minus the distance to its nearest sample.
-    """
-    from scipy.spatial import ConvexHull, QhullError
-
-    up = np.asarray(up, dtype=np.float64)
-    h = points @ up
-    plane = [i for i in range(3) if up[i] == 0.0]       # the floor's two coordinates
-    touch = points[h - h.min() < CONTACT_SLAB * scale][:, plane]
-    centre = points.mean(axis=0)[plane]
-    try:
-        eq = ConvexHull(touch).equations                  # outward normals: n . x + d <= 0 inside
-        return float(np.min(-(eq[:, :2] @ centre + eq[:, 2]))) / scale
-    except (QhullError, ValueError):
-        return -float(np.min(np.linalg.norm(touch - centre, axis=1))) / scale
-
-
 def up_axis_from_ground(vertices, faces, head=None, *, n_samples: int = 6000, seed: int = 0) -> UpAxis:
-    """The file's up axis, ``"Y"`` or ``"Z"``: the one the body balances on, on the most feet.
+    """The file's up axis, ``"Y"`` or ``"Z"``: the one the body stands on most feet along.
 
     Parameters
     ----------
@@ -175,24 +132,19 @@ def up_axis_from_ground(vertices, faces, head=None, *, n_samples: int = 6000, se
     for axis in CANDIDATES:
         up = np.eye(3)["XYZ".index(axis)]
         n, area = floor_contacts(P, up, scale)
-        margin = balance_margin(P, up, scale)
-        found[axis] = {"contacts": n, "area": round(float(area), 6), "balance": round(margin, 6),
-                       "balanced": bool(margin >= 0.0)}
+        found[axis] = {"contacts": n, "area": round(float(area), 6)}
         if head is not None:
             h = P @ up
             lift = (float(np.asarray(head, dtype=np.float64) @ up) - h.min()) / max(float(np.ptp(h)), 1e-300)
             found[axis]["head_height"] = round(float(lift), 6)
-    # balanced first; then most separate contacts; then the head higher (when given), then
-    # the larger contact area; then the order of CANDIDATES
+    # most separate contacts; then the head higher (when given), then the larger contact
+    # area; then the order of CANDIDATES
     tie = "head_height" if head is not None else "area"
-    best = max(CANDIDATES, key=lambda a: (found[a]["balanced"], found[a]["contacts"], found[a][tie],
-                                          found[a]["area"], -CANDIDATES.index(a)))
+    best = max(CANDIDATES, key=lambda a: (found[a]["contacts"], found[a][tie], found[a]["area"],
+                                          -CANDIDATES.index(a)))
     other = next(a for a in CANDIDATES if a != best)
     b, o = found[best], found[other]
-    if b["balanced"] and not o["balanced"]:
-        why = (f"the body balances with +{best} up (centre of mass over its floor contacts) and "
-               f"would tip over with +{other} up")
-    elif b["contacts"] > o["contacts"]:
+    if b["contacts"] > o["contacts"]:
         why = f"{b['contacts']} separate floor contacts with +{best} up, {o['contacts']} with +{other} up"
     elif tie == "head_height":
         why = (f"{b['contacts']} floor contact(s) either way; the head stands higher with +{best} up "
