@@ -56,15 +56,9 @@ def test_a_skeleton_of_one_joint_keeps_it():
     assert not placement_roots(sk.joints, sk.parents, None, mesh.vertices, mesh.faces).any()
 
 
-@pytest.mark.parametrize("name, roots", [("q_trex", ["root"]), ("q_stegosaurus", ["root"]),
-                                         ("fox", ["_rootJoint"]), ("godot_mannequiny", []),
-                                         ("q_dolphin", []), ("brainstem", [])])
-def test_the_placement_roots_of_the_artists_rigs(load_shared, name, roots):
-    # the floor roots the artists' files flag as deforming, and no root that is a pelvis
-    mesh, row = load_shared(name)
-    sk = read_skeleton(row["truth"])
-    found = placement_roots(sk.joints, sk.parents, deforming_joints(sk), mesh.vertices, mesh.faces)
-    assert [sk.names[i] for i in np.nonzero(found)[0]] == roots
+#: the floor roots the artists' files flag as deforming; every other rig's roots are a pelvis
+#: inside the body, a root the file already flags as not deforming, or an IK foot
+FLOOR_ROOTS = {"q_trex": ["root"], "q_stegosaurus": ["root"], "fox": ["_rootJoint"]}
 
 
 SKINNED = ["brainstem", "fox", "godot_mannequiny", "kaykit_manny", "phoenix_bird", "q_bull", "q_dolphin",
@@ -82,4 +76,6 @@ def test_heat_on_every_artist_rig_weights_every_vertex_and_every_deforming_joint
     assert_valid_weights(rig, 4)
     # every joint that deforms and owns a bone moves some vertex; a placement root is reported
     assert empty_bone_owners(rig) == []
-    assert set(rig.info["placement_roots"]) <= {sk.names[q] for q in np.nonzero(sk.parents < 0)[0]}
+    assert rig.info["placement_roots"] == FLOOR_ROOTS.get(name, [])
+    found = placement_roots(sk.joints, sk.parents, deforming_joints(sk), mesh.vertices, mesh.faces)
+    assert [sk.names[i] for i in np.nonzero(found)[0]] == FLOOR_ROOTS.get(name, [])

@@ -466,9 +466,9 @@ def heat_weights(L: sp.spmatrix, mass: np.ndarray, points: np.ndarray, table: Bo
     min_distance : float, optional
         Distances are clamped to at least this (a vertex on a bone); default 1e-6 of the
         bounding box.
-    hidden_visible : callable, optional
-        A second visibility test, for the components in which no vertex sees its nearest
-        bone with ``visible`` (the heat stage's ``visibility = "mesh"``: any triangle blocks,
+    hidden_visible : callable ``(i (q,) int, x (q, 3)) -> (q,) bool``, optional
+        A second visibility test, like ``visible``, for the components in which no vertex
+        sees its nearest bone with ``visible`` (the heat stage's ``visibility = "mesh"``: any triangle blocks,
         and then a part hidden under others is looked at alone, blocked by its own triangles
         only). Default: none, such a component is bound rigidly.
 
@@ -509,6 +509,17 @@ def heat_weights(L: sp.spmatrix, mass: np.ndarray, points: np.ndarray, table: Bo
             order = np.lexsort((bones, rows))                 # ascending vertex, then bone
             rows, bones = rows[order], bones[order]
             info["hidden_parts"] = int(len(np.unique(label[dark[r2]]))) if len(r2) else 0
+            in_dark = np.zeros(n, dtype=bool)
+            in_dark[dark] = True
+            first = visible
+
+            def visible(i, x):      # a hidden part's vertex adopts through its own test too
+                i = np.asarray(i, dtype=np.int64)
+                out = first(i, x)
+                d = in_dark[i]
+                if d.any():
+                    out[d] = hidden_visible(i[d], np.asarray(x)[d])
+                return out
     more_r, more_b = adopt_orphans(points, table, visible, dist, rows, bones)
     info["adopted"] = int(len(more_r))
     rows, bones = np.concatenate([rows, more_r]), np.concatenate([bones, more_b])
@@ -841,7 +852,10 @@ def placement_roots(joints, parents, deforms, vertices, faces, max_samples: int 
         import open3d as o3d
     except ImportError as exc:
         raise StageError(f"skinning: the placement-root test needs open3d ({exc})") from None
-    roots = roots[np.abs(winding_numbers(C[roots], V, F)) < 0.5]          # outside the body
+    # outside first (0.03 s a root at 100k faces, 0.3 s at 1.3M): the usual root, a pelvis
+    # inside the body, stops here; the surface distance (an Embree closest-point query,
+    # about 1 s to set up at 1.3M faces) is asked only of the roots outside
+    roots = roots[np.abs(winding_numbers(C[roots], V, F)) < 0.5]
     if len(roots) == 0:
         return out
     sample = V[np.linspace(0, len(V) - 1, min(len(V), int(max_samples))).astype(np.int64)]

@@ -4,7 +4,8 @@ Array in, array out. For a closed, outward-oriented triangle surface the winding
 point is 1 inside and 0 outside; for a surface with holes (a torso open at the neck, a sleeve)
 or made of overlapping parts it degrades gracefully, near 1 deep inside and near 0 well
 outside, so ``>= 0.5`` is a robust inside test where a ray-parity test would flip at every
-hole. The cost is ``O(points x faces)``, evaluated in blocks so memory stays bounded.
+hole. The cost is ``O(points x faces)`` (about 0.04 s per point at 100k faces), evaluated
+in blocks of triangles so memory stays bounded whatever the mesh's size.
 """
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ import numpy as np
 
 __all__ = ["winding_numbers", "BLOCK"]
 
-#: point-triangle pairs per block (about 25 MB of float64 per (pairs, 3) array)
-BLOCK = 1 << 20
+#: triangles per block, for one point at a time: a dozen (BLOCK, 3) float64 arrays, about 20 MB
+BLOCK = 1 << 16
 
 
 def winding_numbers(points, vertices, faces) -> np.ndarray:
@@ -39,12 +40,11 @@ def winding_numbers(points, vertices, faces) -> np.ndarray:
     out = np.zeros(len(x))
     if len(x) == 0 or len(f) == 0:
         return out
-    A, B, C = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    fstep = min(len(f), BLOCK)
     for i in range(len(x)):
         total = 0.0
-        for s in range(0, len(f), fstep):
-            a, b, c = A[s:s + fstep] - x[i], B[s:s + fstep] - x[i], C[s:s + fstep] - x[i]
+        for s in range(0, len(f), BLOCK):
+            fb = f[s:s + BLOCK]
+            a, b, c = v[fb[:, 0]] - x[i], v[fb[:, 1]] - x[i], v[fb[:, 2]] - x[i]
             la, lb, lc = np.linalg.norm(a, axis=1), np.linalg.norm(b, axis=1), np.linalg.norm(c, axis=1)
             det = np.einsum("ij,ij->i", a, np.cross(b, c))
             den = (la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", b, c) * la

@@ -100,13 +100,13 @@ class HeatSkinning(Skinner):
         parents = skeleton.parents
         if mesh.n_faces:     # IK targets hung from the root end the limb they belong to
             parents = attach_effectors(skeleton.joints, parents, deforms, mesh.vertices, mesh.edge_graph)
-        still = np.zeros(skeleton.n_joints, dtype=bool)
+        floor_roots = np.zeros(skeleton.n_joints, dtype=bool)
         if mesh.n_faces and self.placement_roots == "no_weight":
             # after the IK join: a foot hung from a floor root still ends its leg
-            still = placement_roots(skeleton.joints, parents, deforms, mesh.vertices, mesh.faces)
-            if still.any():
+            floor_roots = placement_roots(skeleton.joints, parents, deforms, mesh.vertices, mesh.faces)
+            if floor_roots.any():
                 deforms = (np.ones(skeleton.n_joints, dtype=bool) if deforms is None else deforms.copy())
-                deforms[still] = False
+                deforms[floor_roots] = False
         table = BoneTable(skeleton.joints, parents, deforms)
         if mesh.n_faces:
             table = extend_leaves(table, mesh.vertices, mesh.faces)
@@ -136,7 +136,7 @@ class HeatSkinning(Skinner):
                         return cache[0](i, x)
         W, info = heat_weights(L, barycentric_mass(pts, mesh.faces), pts, table, visible, mesh.components,
                                c=float(self.c), solver=self.solver, hidden_visible=hidden)
-        info["placement_roots"] = [skeleton.names[q] for q in np.nonzero(still)[0]]
+        info["placement_roots"] = [skeleton.names[q] for q in np.nonzero(floor_roots)[0]]
         weights = limit_influences(W, int(self.max_influences), float(self.min_weight))
         counts = np.diff(weights.indptr)
         info["max_influences_used"] = int(counts.max(initial=0))
