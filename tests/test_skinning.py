@@ -47,8 +47,6 @@ def test_every_vertex_is_weighted_and_rows_sum_to_one_on_the_fox(fox_run, name):
 def test_heat_leaves_no_deforming_bone_empty_on_the_fox(fox_run):
     rig = stage("heat").run(fox_run.mesh, fox_run.skeleton)
     assert empty_bone_owners(rig) == []
-    # spine_02's bone is the nearest visible bone of no fox vertex: it adopted one
-    assert rig.info["adopted"] >= 1
     # every leaf (head, hands, toes, tail tip) owns vertices beyond it
     top = rig.weights.max(axis=0).toarray().ravel()
     assert all(top[q] > 0.5 for q in fox_run.skeleton.leaves)
@@ -113,6 +111,18 @@ def capsule(center=(0.0, 0.0, 0.0), radii=(0.5, 1.6, 0.5), subdiv=3) -> tuple[np
 
 def two_bone_chain(x=0.0) -> Skeleton:
     return Skeleton(np.array([[x, -1.2, 0], [x, 0, 0], [x, 1.2, 0]]), [-1, 0, 1], names=("a", "b", "c"))
+
+
+def test_a_joint_whose_bone_is_nearest_to_no_vertex_adopts_one():
+    # b's bone is 0.001 long, between two long ones on the same line: no vertex of the
+    # capsule lies in its band (y 0.3003 to 0.3013), so without adoption b would move nothing
+    v, f = capsule()
+    assert not ((v[:, 1] >= 0.3003) & (v[:, 1] <= 0.3013)).any()
+    sk = Skeleton(np.array([[0, -1.2, 0], [0, 0.3003, 0], [0, 0.3013, 0], [0, 1.2, 0]]), [-1, 0, 1, 2],
+                  names=("a", "b", "c", "d"))
+    rig = stage("heat").run(Mesh(v, f), sk)
+    assert rig.info["adopted"] >= 1
+    assert rig.weights.toarray()[:, 1].max() > 0 and empty_bone_owners(rig) == []
 
 
 def test_heat_falls_off_smoothly_along_a_limb():

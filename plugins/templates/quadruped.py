@@ -87,7 +87,7 @@ class QuadrupedTemplate(Template):
 
     name = "quadruped"
 
-    def __init__(self, back=0.55, hips_back=0.25, spine_fractions=(0.2, 0.4, 0.6), neck_fraction=0.3,
+    def __init__(self, back=0.3, hips_back=0.25, spine_fractions=(0.2, 0.4, 0.6), neck_fraction=0.3,
                  head_fraction=0.5, tail_joints=3, leg_top=0.85, pelvis_fraction=0.2, end_joints=False,
                  extras="none"):
         self.extras = extras
