@@ -268,25 +268,19 @@ def _virtual(mesh, values, e, node, fallback) -> np.ndarray:
     return fallback.copy() if c is None else c
 
 
-def _arc_lengths(mesh, values, G, T):
+def _arc_lengths(mesh, values, G, T, virtual: dict):
     """``length(u, w)``: the length of arc u-w along its centre line, for the symmetry search.
 
-    The polyline through the arc's end points (where it meets a branching node: its first
-    contour's centre there, :func:`_virtual`; a leaf's own vertex) and the centres of its
-    contours at 8 levels evenly between its two end levels. Mirror limbs are alike in this
-    length whatever the field does along them (:mod:`skelframe_plugins.lib.symmetry`).
-    Computed on demand, once per arc.
+    The polyline through the arc's end points (where it meets a branching node: its virtual
+    node there, ``virtual[(node, other end)]``, :func:`_virtual`; a leaf's own vertex) and the
+    centres of its contours at 8 levels evenly between its two end levels. Mirror limbs are
+    alike in this length whatever the field does along them
+    (:mod:`skelframe_plugins.lib.symmetry`). Computed on demand, once per arc.
     """
-    ends: dict = {}
     lengths: dict = {}
 
-    def end(e, u):
-        if T.degree(u) <= 1:
-            return mesh.vertices[G.nodes[u]["vertex"]]
-        key = (u, e["lo"], e["hi"])
-        if key not in ends:
-            ends[key] = _virtual(mesh, values, e, u, mesh.vertices[G.nodes[u]["vertex"]])
-        return ends[key]
+    def end(u, w):
+        return mesh.vertices[G.nodes[u]["vertex"]] if T.degree(u) <= 1 else virtual[(u, w)]
 
     def length(u, w):
         key = (min(u, w), max(u, w))
@@ -294,7 +288,8 @@ def _arc_lengths(mesh, values, G, T):
             (e,) = G[u][w].values()
             lo, hi = e["f_lo"], e["f_hi"]
             c, _ = arc_centres(mesh, values, e, lo + (hi - lo) * (np.arange(1, 9) / 9.0))
-            pts = np.vstack([end(e, e["lo"])[None], c[np.all(np.isfinite(c), axis=1)], end(e, e["hi"])[None]])
+            a, b = e["lo"], e["hi"]
+            pts = np.vstack([end(a, b)[None], c[np.all(np.isfinite(c), axis=1)], end(b, a)[None]])
             lengths[key] = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
         return lengths[key]
 
@@ -351,22 +346,25 @@ def _analyse(mesh, field, cg, symmetry_tolerance: float) -> BodyGraph:
     T = nx.Graph()
     T.add_nodes_from(G.nodes)
     T.add_edges_from((u, v) for u, v in G.edges())
-    sym = symmetry_axis(T, head, f, symmetry_tolerance, _arc_lengths(mesh, values, G, T))
+    # one virtual node per incident arc of every interior node (section 3.3): the arcs' ends
+    # for the symmetry search's lengths, then the nodes' positions
+    virtual: dict = {}
+    for u in G.nodes:
+        if T.degree(u) > 1:
+            vpos = mesh.vertices[G.nodes[u]["vertex"]]
+            for w in T.neighbors(u):
+                (e,) = G[u][w].values()
+                virtual[(u, w)] = _virtual(mesh, values, e, u, vpos)
+    sym = symmetry_axis(T, head, f, symmetry_tolerance, _arc_lengths(mesh, values, G, T, virtual))
     axis = sym["nodes"]
     on_axis = set(axis)
     axis_arcs = {frozenset((axis[i], axis[i + 1])) for i in range(len(axis) - 1)}
     pos: dict = {}
-    virtual: dict = {}
     for u in G.nodes:
-        vpos = mesh.vertices[G.nodes[u]["vertex"]]
         if T.degree(u) <= 1:
-            pos[u] = vpos.copy()
+            pos[u] = mesh.vertices[G.nodes[u]["vertex"]].copy()
             continue
-        vs = {}
-        for w in T.neighbors(u):
-            (e,) = G[u][w].values()
-            vs[w] = _virtual(mesh, values, e, u, vpos)
-        virtual.update({(u, w): p for w, p in vs.items()})
+        vs = {w: virtual[(u, w)] for w in T.neighbors(u)}
         if u in on_axis:
             ax = [w for w in vs if frozenset((u, w)) in axis_arcs]
             # section 3.3: the axis virtual node with the smaller f (nearer the head)
