@@ -29,10 +29,13 @@ __all__ = ["symmetry_axis", "branch_signature"]
 #: relative tolerance on branch extents that makes two branches alike (module docstring)
 DEFAULT_TOLERANCE = 0.4
 
-def _skip_chain(T: nx.Graph, u, parent):
-    """Follow nodes of degree 2 (left where a loop was cut) to the next leaf or branching."""
+def _skip_chain(T: nx.Graph, u, parent, step=None):
+    """Follow nodes of degree 2 (left where a loop was cut) to the next leaf or branching;
+    ``step(u, w)``, if given, is called for every edge walked."""
     while T.degree(u) == 2:
         (w,) = [x for x in T.neighbors(u) if x != parent]
+        if step is not None:
+            step(u, w)
         parent, u = u, w
     return u, parent
 
@@ -69,14 +72,10 @@ def _length_signature(T: nx.Graph, root, parent, length) -> tuple[int, int, floa
     """:func:`branch_signature` with the extent as the longest path length from ``parent``."""
     reach = {root: float(length(parent, root))}
 
-    def chain(u, p):          # _skip_chain, adding up the lengths it walks
-        while T.degree(u) == 2:
-            (w,) = [x for x in T.neighbors(u) if x != p]
-            reach[w] = reach[u] + float(length(u, w))
-            p, u = u, w
-        return u, p
+    def add(u, w):            # the path length to w, through u
+        reach[w] = reach[u] + float(length(u, w))
 
-    root, parent = chain(root, parent)
+    root, parent = _skip_chain(T, root, parent, add)
     depth = 0
     stack = [(root, parent, 0)]
     while stack:
@@ -84,8 +83,8 @@ def _length_signature(T: nx.Graph, root, parent, length) -> tuple[int, int, floa
         depth = max(depth, d)
         for w in T.neighbors(u):
             if w != p:
-                reach[w] = reach[u] + float(length(u, w))
-                x, px = chain(w, u)
+                add(u, w)
+                x, px = _skip_chain(T, w, u, add)
                 stack.append((x, px, d + 1))
     return depth, T.degree(root), max(reach.values())
 
