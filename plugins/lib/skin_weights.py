@@ -43,7 +43,7 @@ from skelframe_plugins.lib.distances import point_segment_distances
 
 __all__ = ["BoneTable", "bone_table", "empty_weights", "deforming_joints", "nearest_bones", "rigid_joint", "one_hot", "barycentric_mass",
            "segment_visibility", "nearest_visible_bones", "adopt_orphans", "heat_weights", "limit_influences",
-           "check_skinning_inputs", "attach_effectors", "placement_roots", "CHUNK"]
+           "check_skinning_inputs", "attach_effectors", "placement_roots", "triangle_scene", "CHUNK"]
 
 #: points per block in the distance computations, so memory stays ``O(CHUNK * bones)``
 CHUNK = 32768
@@ -197,8 +197,34 @@ def barycentric_mass(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.bincount(f.reshape(-1), weights=np.repeat(area / 3.0, 3), minlength=len(v))
 
 
+def triangle_scene(vertices, faces, why: str = "the ray caster"):
+    """open3d's ray-casting scene (Embree) of the triangles, as float32; one a stage can share.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    why : str
+        What needs it, for the error when open3d is missing.
+
+    Returns
+    -------
+    open3d.t.geometry.RaycastingScene
+        Empty when there are no faces.
+    """
+    try:
+        import open3d as o3d
+    except ImportError as exc:  # fail on first use with the original error
+        raise StageError(f"skinning: {why} needs open3d ({exc})") from None
+    scene = o3d.t.geometry.RaycastingScene()
+    if len(faces):
+        scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, dtype=np.float64).astype(np.float32)),
+                            o3d.core.Tensor(np.asarray(faces, dtype=np.int64).astype(np.uint32)))
+    return scene
+
+
 def segment_visibility(vertices: np.ndarray, faces: np.ndarray, parts: np.ndarray | None = None,
-                       extent: np.ndarray | None = None, offset: float | None = None):
+                       extent: np.ndarray | None = None, offset: float | None = None, scene=None):
     """A test of which segments the mesh does not block, with open3d's ray caster (Embree).
 
     Parameters
@@ -215,6 +241,9 @@ def segment_visibility(vertices: np.ndarray, faces: np.ndarray, parts: np.ndarra
         How far from its start a segment begins to count (its start is a vertex *on* the
         mesh, which every ray from it would hit at once); default ``1e-4`` of the box's
         largest side.
+    scene : open3d.t.geometry.RaycastingScene, optional
+        Without ``parts``: the mesh's own scene (:func:`triangle_scene`), if the caller has
+        built it already.
 
     Returns
     -------
@@ -229,10 +258,8 @@ def segment_visibility(vertices: np.ndarray, faces: np.ndarray, parts: np.ndarra
     no ray can reach another part. The cells stay within ``3 * ceil(parts ** (1/3))`` boxes,
     so float32 rounding (1e-7 of the coordinates) stays far below ``offset``.
     """
-    try:
-        import open3d as o3d
-    except ImportError as exc:  # fail on first use with the original error
-        raise StageError(f"skinning: the visibility test needs open3d ({exc})") from None
+    import open3d as o3d  # noqa: F401  (triangle_scene says so when it is missing)
+
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     if extent is None:
@@ -247,10 +274,8 @@ def segment_visibility(vertices: np.ndarray, faces: np.ndarray, parts: np.ndarra
         g = max(1, int(np.ceil(np.cbrt(parts.max() + 1) - 1e-9)))
         cell = np.stack([parts % g, (parts // g) % g, parts // (g * g)], axis=1)
         shift = cell * (3.0 * max(side, 1e-300)) - extent[0]          # each part near its cell's origin
-    scene = o3d.t.geometry.RaycastingScene()
-    if len(f):
-        scene.add_triangles(o3d.core.Tensor((v + shift).astype(np.float32)),
-                            o3d.core.Tensor(f.astype(np.uint32)))
+    if scene is None or parts is not None:
+        scene = triangle_scene(v + shift, f, "the visibility test")
 
     def visible(i: np.ndarray, x: np.ndarray) -> np.ndarray:
         i = np.asarray(i, dtype=np.int64)
@@ -648,7 +673,7 @@ def check_skinning_inputs(kind_name: str, mesh, skeleton) -> None:
             raise StageError(f"{kind_name}: no joint of the skeleton deforms (every 'deforms' flag is false)")
 
 
-def extend_leaves(table: BoneTable, vertices: np.ndarray, faces: np.ndarray) -> BoneTable:
+def extend_leaves(table: BoneTable, vertices: np.ndarray, faces: np.ndarray, scene=None) -> BoneTable:
     """The table with a bone of its own for every leaf joint: its last bone's line continued
     from the leaf to where it leaves the mesh.
 
@@ -666,6 +691,8 @@ def extend_leaves(table: BoneTable, vertices: np.ndarray, faces: np.ndarray) -> 
     table : BoneTable
     vertices : (n, 3) float
     faces : (m, 3) int
+    scene : open3d.t.geometry.RaycastingScene, optional
+        The mesh's scene (:func:`triangle_scene`), if the caller has built it already.
 
     Returns
     -------
@@ -678,16 +705,13 @@ def extend_leaves(table: BoneTable, vertices: np.ndarray, faces: np.ndarray) -> 
     out = copy.copy(table)
     if len(leaf) == 0 or len(faces) == 0:
         return out
-    try:
-        import open3d as o3d
-    except ImportError as exc:
-        raise StageError(f"skinning: the leaf extensions need open3d ({exc})") from None
+    if scene is None:
+        scene = triangle_scene(vertices, faces, "the leaf extensions")
+    import open3d as o3d
+
     a = table.b[leaf]
     u = a - table.a[leaf]
     u /= np.linalg.norm(u, axis=1, keepdims=True)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(np.asarray(vertices, dtype=np.float32)),
-                        o3d.core.Tensor(np.asarray(faces, dtype=np.uint32)))
     rays = np.concatenate([a, u], axis=1).astype(np.float32)
     t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().astype(np.float64)
     hit = np.isfinite(t) & (t > 0)
@@ -804,7 +828,8 @@ def attach_effectors(joints, parents, deforms, vertices, edge_graph) -> np.ndarr
     return P
 
 
-def placement_roots(joints, parents, deforms, vertices, faces, max_samples: int = 20000) -> np.ndarray:
+def placement_roots(joints, parents, deforms, vertices, faces, max_samples: int = 20000,
+                    scene=None) -> np.ndarray:
     """Root joints that place the rig in the scene rather than move the body: none of its flesh.
 
     Game and DCC rigs start at a root on the floor between the feet (or at the scene's
@@ -828,6 +853,8 @@ def placement_roots(joints, parents, deforms, vertices, faces, max_samples: int 
     max_samples : int
         Vertices the flesh's median thickness is measured on (evenly spaced by index, so the
         answer is deterministic and the cost bounded on a million-vertex mesh).
+    scene : open3d.t.geometry.RaycastingScene, optional
+        The mesh's scene (:func:`triangle_scene`), if the caller has built it already.
 
     Returns
     -------
@@ -848,10 +875,6 @@ def placement_roots(joints, parents, deforms, vertices, faces, max_samples: int 
     table = BoneTable(C, P, d)
     if len(roots) == 0 or len(F) == 0 or len(V) == 0 or table.n_bones == 0:
         return out
-    try:
-        import open3d as o3d
-    except ImportError as exc:
-        raise StageError(f"skinning: the placement-root test needs open3d ({exc})") from None
     # outside first (0.03 s a root at 100k faces, 0.3 s at 1.3M): the usual root, a pelvis
     # inside the body, stops here; the surface distance (an Embree closest-point query,
     # about 1 s to set up at 1.3M faces) is asked only of the roots outside
@@ -860,8 +883,10 @@ def placement_roots(joints, parents, deforms, vertices, faces, max_samples: int 
         return out
     sample = V[np.linspace(0, len(V) - 1, min(len(V), int(max_samples))).astype(np.int64)]
     flesh = float(np.median(point_segment_distances(sample, table.a, table.b).min(axis=1)))
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(V.astype(np.float32)), o3d.core.Tensor(F.astype(np.uint32)))
+    if scene is None:
+        scene = triangle_scene(V, F, "the placement-root test")
+    import open3d as o3d
+
     gap = scene.compute_distance(o3d.core.Tensor(C[roots].astype(np.float32))).numpy().astype(np.float64)
     out[roots[gap > 0.5 * flesh]] = True
     if not (d & ~out).any():

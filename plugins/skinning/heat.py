@@ -45,7 +45,7 @@ from skelframe_plugins.lib.laplacian import LAPLACIANS, laplacian
 from skelframe_plugins.lib.skin_weights import (BoneTable, attach_effectors, barycentric_mass,
                                                  check_skinning_inputs, deforming_joints, extend_leaves,
                                                  heat_weights, limit_influences, placement_roots,
-                                                 segment_visibility)
+                                                 segment_visibility, triangle_scene)
 
 __all__ = ["HeatSkinning", "VISIBILITY", "SOLVERS", "PLACEMENT_ROOTS"]
 
@@ -98,18 +98,22 @@ class HeatSkinning(Skinner):
         store = context.store(mesh)
         deforms = deforming_joints(skeleton)
         parents = skeleton.parents
+        # one ray-casting scene of the mesh for the leaf extensions, the placement roots and
+        # the visibility test (with visibility = "part" that one moves each part apart)
+        scene = triangle_scene(mesh.vertices, mesh.faces) if mesh.n_faces else None
         if mesh.n_faces:     # IK targets hung from the root end the limb they belong to
             parents = attach_effectors(skeleton.joints, parents, deforms, mesh.vertices, mesh.edge_graph)
         floor_roots = np.zeros(skeleton.n_joints, dtype=bool)
         if mesh.n_faces and self.placement_roots == "no_weight":
             # after the IK join: a foot hung from a floor root still ends its leg
-            floor_roots = placement_roots(skeleton.joints, parents, deforms, mesh.vertices, mesh.faces)
+            floor_roots = placement_roots(skeleton.joints, parents, deforms, mesh.vertices, mesh.faces,
+                                          scene=scene)
             if floor_roots.any():
                 deforms = (np.ones(skeleton.n_joints, dtype=bool) if deforms is None else deforms.copy())
                 deforms[floor_roots] = False
         table = BoneTable(skeleton.joints, parents, deforms)
         if mesh.n_faces:
-            table = extend_leaves(table, mesh.vertices, mesh.faces)
+            table = extend_leaves(table, mesh.vertices, mesh.faces, scene)
         n = mesh.n_vertices
         if mesh.n_faces:
             L = laplacian(mesh, self.laplacian, store)       # shared with the field stage
@@ -126,7 +130,7 @@ class HeatSkinning(Skinner):
             if self.visibility == "part":
                 visible = own_part()
             else:
-                visible = segment_visibility(pts, mesh.faces, None, extent)
+                visible = segment_visibility(pts, mesh.faces, None, extent, scene=scene)
                 if mesh.components[0] > 1:      # one part: its own triangles are all of them
                     cache = []
 
